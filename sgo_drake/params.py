@@ -1,0 +1,576 @@
+"""Typed, validated parameters of the SGO rig and its controllers.
+
+Every default is the table of ``model-notes.md`` section 6; each field carries its unit and
+source in ``dataclasses.field(metadata=...)`` (see :func:`parameter_table`). Derived
+quantities (J, J_L, M, F_s, u0, K_a, K_b, K_c) are computed by properties and
+:func:`operating_point`, never typed in.
+
+All parameter classes are frozen dataclasses validated in ``__post_init__``: a bad value
+raises ``ValueError`` naming the field, the value and the allowed range. YAML goes through
+Drake's typed loader (:func:`load_yaml`, :func:`save_yaml`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+
+from pydrake.systems.analysis import SimulatorConfig
+
+G_EARTH = 9.8  # m/s^2; the paper's value (367.5 N = 45 kg * 9.8 * 5/6)
+
+#: Gravity targets by name: fraction of g (paper, Section 4.1).
+GRAVITY_TARGETS = {"moon": 1.0 / 6.0, "mars": 0.38}
+
+
+# --------------------------------------------------------------------------------------
+# Field helpers: one place for unit, source and allowed range.
+
+
+def _p(default, unit="", source="", doc="", lo=None, hi=None, lo_open=False,
+       hi_open=False, choices=None):
+    """A parameter field with unit, source and allowed range in its metadata."""
+    meta = dict(unit=unit, source=source, doc=doc, lo=lo, hi=hi, lo_open=lo_open,
+                hi_open=hi_open, choices=choices)
+    return field(default=default, metadata=meta)
+
+
+def _range_text(meta) -> str:
+    if meta["choices"] is not None:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi = meta["lo"], meta["hi"]
+    left = "-inf" if lo is None else f"{lo:g}"
+    right = "inf" if hi is None else f"{hi:g}"
+    lb = "(" if (lo is None or meta["lo_open"]) else "["
+    rb = ")" if (hi is None or meta["hi_open"]) else "]"
+    return f"{lb}{left}, {right}{rb}"
+
+
+def _fail(cls_name, name, value, allowed, unit=""):
+    unit_text = f" {unit}" if unit else ""
+    raise ValueError(
+        f"{cls_name}.{name} = {value!r} is invalid: allowed range is {allowed}{unit_text}")
+
+
+def _validate_fields(obj) -> None:
+    """Check every field against the range in its metadata."""
+    cls_name = type(obj).__name__
+    for f in dataclasses.fields(obj):
+        meta = f.metadata
+        if not meta:
+            continue
+        value = getattr(obj, f.name)
+        if meta.get("choices") is not None:
+            if value not in meta["choices"]:
+                _fail(cls_name, f.name, value, _range_text(meta))
+            continue
+        if meta.get("lo") is None and meta.get("hi") is None:
+            if isinstance(value, float) and not math.isfinite(value):
+                _fail(cls_name, f.name, value, "finite values", meta["unit"])
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not math.isfinite(value):
+            _fail(cls_name, f.name, value, "a finite number in " + _range_text(meta),
+                  meta["unit"])
+        lo, hi = meta["lo"], meta["hi"]
+        bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or \
+              (hi is not None and (value > hi or (meta["hi_open"] and value == hi)))
+        if bad:
+            _fail(cls_name, f.name, value, _range_text(meta), meta["unit"])
+
+
+class _Validated:
+    def __post_init__(self):
+        _validate_fields(self)
+        self._check_relations()
+
+    def _check_relations(self) -> None:
+        """Cross-field checks; overridden where needed."""
+
+
+# --------------------------------------------------------------------------------------
+# Physical parameters.
+
+
+@dataclass(frozen=True)
+class RigParams(_Validated):
+    """Motor, reducer, drum and suspended masses (paper eqs. 1-9)."""
+
+    g: float = _p(G_EARTH, "m/s^2", "paper", "Earth gravity", lo=0, lo_open=True)
+    R: float = _p(0.08, "m", "paper", "drum radius at the reducer output", lo=0, lo_open=True)
+    r: float = _p(0.08, "m", "R-1", "torque arm of the cable force (r = R is energy consistent)",
+                  lo=0, lo_open=True)
+    J_m: float = _p(1.095e-2, "kg m^2", "paper", "motor rotor inertia", lo=0)
+    J_r: float = _p(2.259e-3, "kg m^2", "paper", "reducer input shaft inertia", lo=0)
+    n: float = _p(4.0, "-", "assumed", "gear reduction ratio (tau = n tau_m)", lo=0, lo_open=True)
+    c_r: float = _p(0.05, "N m s/rad", "assumed", "viscous friction at the reducer output", lo=0)
+    m_c: float = _p(0.5, "kg", "assumed", "cable mass", lo=0)
+    m_p: float = _p(0.5, "kg", "assumed", "PAM mass", lo=0)
+    m_l: float = _p(45.0, "kg", "paper", "load mass", lo=0, lo_open=True)
+    m_s: float = _p(0.0, "kg", "assumed", "support-side mass moving with the load", lo=0)
+    include_cable_weight: bool = _p(False, "-", "R-3",
+                                    "add the weight of m_c + m_p on the drum", choices=(False, True))
+
+    @property
+    def M(self) -> float:
+        """Suspended mass m_l + m_s [kg] (paper eq. 9)."""
+        return self.m_l + self.m_s
+
+    @property
+    def J_L(self) -> float:
+        """Drum-side inertia (J_r + J_m) n^2 + (m_c + m_p) r R [kg m^2] (paper eq. 8)."""
+        return (self.J_r + self.J_m) * self.n**2 + (self.m_c + self.m_p) * self.r * self.R
+
+    @property
+    def J(self) -> float:
+        """Reduced descent inertia, load lumped in [kg m^2] (paper eq. 7)."""
+        return self.J_L + self.M * self.r * self.R
+
+    @property
+    def drum_weight_torque(self) -> float:
+        """Torque of the cable and PAM weight at the drum, if included [N m] (R-3)."""
+        return (self.m_c + self.m_p) * self.g * self.r if self.include_cable_weight else 0.0
+
+
+@dataclass(frozen=True)
+class PamParams(_Validated):
+    """Pneumatic artificial muscle force map f_y (paper eq. 10), Festo DMSP-20 fit."""
+
+    x_p0: float = _p(0.25, "m", "paper", "PAM length at the operating point", lo=0, lo_open=True)
+    rest_length: float = _p(0.27, "m", "assumed", "PAM rest length", lo=0, lo_open=True)
+    f1: float = _p(18554.35, "N", "DMSP-20 fit", "static force, constant part")
+    f2: float = _p(-947.186, "N/bar", "DMSP-20 fit", "static force, pressure part")
+    k11: float = _p(-155149.6, "N/m", "DMSP-20 fit", "linear stiffness, constant part")
+    k12: float = _p(5708.527, "N/(m bar)", "DMSP-20 fit", "linear stiffness, pressure part")
+    k21: float = _p(318456.3, "N/m^2", "DMSP-20 fit", "quadratic stiffness, constant part")
+    k22: float = _p(-4557.868, "N/(m^2 bar)", "DMSP-20 fit", "quadratic stiffness, pressure part")
+    b11: float = _p(200.0, "N s/m", "assumed", "linear damping, constant part", lo=0)
+    b12: float = _p(110.0, "N s/(m bar)", "assumed", "linear damping, pressure part", lo=0)
+    b21: float = _p(0.0, "N s^2/m^2", "assumed (R-19)", "quadratic damping, constant part")
+    b22: float = _p(0.0, "N s^2/(m^2 bar)", "assumed (R-19)", "quadratic damping, pressure part")
+    valid_length_min: float = _p(0.235, "m", "DMSP-20 fit", "shortest length the fit is valid for",
+                                 lo=0, lo_open=True)
+    valid_length_max: float = _p(0.27, "m", "DMSP-20 fit", "longest length the fit is valid for",
+                                 lo=0, lo_open=True)
+    pressure_time_constant: float = _p(0.0, "s", "assumed",
+                                       "first-order valve lag T_u (0: ideal pressure)", lo=0)
+
+    def _check_relations(self) -> None:
+        if not self.valid_length_min < self.valid_length_max:
+            _fail("PamParams", "valid_length_max", self.valid_length_max,
+                  f"({self.valid_length_min:g}, inf) (above valid_length_min)", "m")
+        if not self.valid_length_min <= self.x_p0 <= self.valid_length_max:
+            _fail("PamParams", "x_p0", self.x_p0,
+                  f"[{self.valid_length_min:g}, {self.valid_length_max:g}] (the fit's valid range)",
+                  "m")
+
+    def force_unclamped(self, x_p, x_p_dot, u):
+        """f_y(x_p, x_p_dot, u) of paper eq. (10) [N]; any scalar type."""
+        return ((self.f1 + self.f2 * u)
+                + (self.b11 + self.b12 * u) * x_p_dot + (self.b21 + self.b22 * u) * x_p_dot**2
+                + (self.k11 + self.k12 * u) * x_p + (self.k21 + self.k22 * u) * x_p**2)
+
+    def static_gain(self, x_p):
+        """df_y/du at x_p_dot = 0 [N/bar] (K_c of paper eq. 11, R-12)."""
+        return self.f2 + self.k12 * x_p + self.k22 * x_p**2
+
+    def pressure_for_force(self, force, x_p=None):
+        """Pressure u [bar] with f_y(x_p, 0, u) = force; x_p defaults to x_p0."""
+        x_p = self.x_p0 if x_p is None else x_p
+        return (force - self.f1 - self.k11 * x_p - self.k21 * x_p**2) / self.static_gain(x_p)
+
+
+@dataclass(frozen=True)
+class SupportParams(_Validated):
+    """One-sided elastic landing support (spring-damper that never pulls)."""
+
+    k_l: float = _p(15000.0, "N/m", "assumed", "support stiffness", lo=0)
+    c_l: float = _p(1650.0, "N s/m", "assumed", "support damping", lo=0)
+
+
+@dataclass(frozen=True)
+class ActuatorLimits(_Validated):
+    """Torque and pressure limits."""
+
+    tau_min: float = _p(0.0, "N m", "paper (tau_min > 0 note)", "lowest reducer torque")
+    tau_max: float = _p(240.0, "N m", "assumed (motor 60 N m peak, n = 4)", "highest reducer torque")
+    u_min: float = _p(0.0, "bar", "R-18", "lowest PAM gauge pressure", lo=0)
+    u_max: float = _p(6.0, "bar", "Festo DMSP limit (R-18)", "highest PAM gauge pressure",
+                      lo=0, lo_open=True)
+
+    def _check_relations(self) -> None:
+        if not self.tau_min < self.tau_max:
+            _fail("ActuatorLimits", "tau_max", self.tau_max, f"({self.tau_min:g}, inf)", "N m")
+        if not self.u_min < self.u_max:
+            _fail("ActuatorLimits", "u_max", self.u_max, f"({self.u_min:g}, inf)", "bar")
+
+
+@dataclass(frozen=True)
+class ObserverParams(_Validated):
+    """Predefined-time disturbance observer (paper eq. 15)."""
+
+    T_o: float = _p(0.02, "s", "paper", "predefined convergence time", lo=0, lo_open=True)
+    delta_o: float = _p(0.5, "-", "paper", "tuning exponent", lo=0, hi=1, lo_open=True, hi_open=True)
+    eps_o: float = _p(0.4, "-", "assumed (matches Fig. 3)", "regularisation constant",
+                      lo=0, hi=1, lo_open=True, hi_open=True)
+    gain_form: str = _p("literal", "-", "R-5", "constant gain (literal) or tangent-type gain",
+                        choices=("literal", "tangent"))
+
+    @property
+    def gain(self) -> float:
+        """G = pi / (2 delta_o T_o) (1/eps_o + eps_o) [N m/s] (paper eq. 15)."""
+        return math.pi / (2 * self.delta_o * self.T_o) * (1 / self.eps_o + self.eps_o)
+
+
+@dataclass(frozen=True)
+class DescentControllerParams(_Validated):
+    """Predefined-time robust controller for the descent (paper eqs. 20, 22)."""
+
+    T_p: float = _p(0.05, "s", "paper", "predefined convergence time", lo=0, lo_open=True)
+    delta: float = _p(0.5, "-", "paper", "PdT exponent", lo=0, hi=1, lo_open=True, hi_open=True)
+    alpha: float = _p(0.9, "-", "paper", "PdT weight alpha", lo=0, lo_open=True)
+    beta: float = _p(0.9, "-", "paper", "PdT weight beta", lo=0, lo_open=True)
+    k: float = _p(20.0, "N m", "paper", "robust switching gain", lo=0)
+    eta_bl: float = _p(0.1, "rad/s", "paper (R-9)", "boundary-layer half width", lo=0, lo_open=True)
+    lam: float = _p(0.4, "kg m^2", "paper (R-7)", "convergence shaping factor lambda",
+                    lo=0, lo_open=True)
+    law: str = _p("boundary_layer", "-", "R-8", "eq. 22 (boundary_layer) or eq. 20 (strict)",
+                  choices=("boundary_layer", "strict"))
+
+    @property
+    def c_p(self) -> float:
+        """pi / (delta T_p sqrt(alpha beta)) [1/s]."""
+        return math.pi / (self.delta * self.T_p * math.sqrt(self.alpha * self.beta))
+
+
+@dataclass(frozen=True)
+class LandingControllerParams(_Validated):
+    """Impedance law for the motor (eqs. 24-26), PdT sliding mode for the PAM (eqs. 27-29)."""
+
+    k_p: float = _p(2500.0, "1/s^2", "assumed (overdamped, 50 rad/s)", "impedance stiffness", lo=0)
+    k_v: float = _p(110.0, "1/s", "assumed (overdamped, 50 rad/s)", "impedance damping", lo=0)
+    gamma: float = _p(10.0, "1/s", "R-15", "sliding-surface slope", lo=0, lo_open=True)
+    eta_L: float = _p(0.4, "-", "R-15", "PdT exponent of law (29)", lo=0, hi=1, lo_open=True,
+                      hi_open=True)
+    alpha: float = _p(0.9, "-", "paper", "PdT weight alpha", lo=0, lo_open=True)
+    beta: float = _p(0.9, "-", "paper", "PdT weight beta", lo=0, lo_open=True)
+    T_d: float = _p(0.6, "s", "assumed (R-15)", "predefined convergence time", lo=0, lo_open=True)
+    shifted_surface: bool = _p(True, "-", "R-14", "slide to the static sag x2_star, not 0",
+                               choices=(False, True))
+
+
+@dataclass(frozen=True)
+class SensorParams(_Validated):
+    """How the controllers see the rig: sampling, noise, the acceleration signal."""
+
+    sample_period: float = _p(0.0, "s", "assumed", "controller period (0: continuous)", lo=0)
+    omega_noise_std: float = _p(0.0, "rad/s", "assumed", "white noise on omega", lo=0)
+    force_noise_std: float = _p(0.0, "N", "assumed", "white noise on the load-cell force", lo=0)
+    noise_seed: int = _p(0, "-", "assumed", "seed of the measurement noise", lo=0)
+    acceleration_source: str = _p("plant", "-", "assumed",
+                                  "omega_dot from the plant or a filtered derivative",
+                                  choices=("plant", "filtered"))
+    derivative_time_constant: float = _p(1e-3, "s", "assumed",
+                                         "time constant of the filtered derivative",
+                                         lo=0, lo_open=True)
+    saturate_torque: bool = _p(True, "-", "assumed", "clip the torque to ActuatorLimits",
+                               choices=(False, True))
+
+
+@dataclass(frozen=True)
+class Specs(_Validated):
+    """Objectives of the paper (Section 2.3, 4)."""
+
+    eps_v: float = _p(5e-3, "m/s", "paper", "residual velocity bound", lo=0, lo_open=True)
+    eps_F: float = _p(30.0, "N", "paper", "residual force bound", lo=0, lo_open=True)
+    stroke: float = _p(0.08, "m", "paper (R-17)", "allowed support compression", lo=0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class SgoParams(_Validated):
+    """Everything about the rig and its controllers, independent of the run."""
+
+    rig: RigParams = field(default_factory=RigParams)
+    pam: PamParams = field(default_factory=PamParams)
+    support: SupportParams = field(default_factory=SupportParams)
+    limits: ActuatorLimits = field(default_factory=ActuatorLimits)
+    observer: ObserverParams = field(default_factory=ObserverParams)
+    descent: DescentControllerParams = field(default_factory=DescentControllerParams)
+    landing: LandingControllerParams = field(default_factory=LandingControllerParams)
+    sensors: SensorParams = field(default_factory=SensorParams)
+    specs: Specs = field(default_factory=Specs)
+
+
+# --------------------------------------------------------------------------------------
+# The run.
+
+
+def _default_simulator_config() -> SimulatorConfig:
+    return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=1e-3,
+                           accuracy=1e-6, use_error_control=True)
+
+
+INTEGRATION_SCHEMES = ("bogacki_shampine3", "explicit_euler", "implicit_euler", "radau1",
+                       "radau3", "runge_kutta2", "runge_kutta3", "runge_kutta5",
+                       "semi_explicit_euler", "velocity_implicit_euler")
+
+
+@dataclass(frozen=True)
+class DisturbanceParams(_Validated):
+    """External disturbances (paper Section 4.1 and 5B)."""
+
+    kind: str = _p("none", "-", "paper", "none, d1, d2 (drum torque) or irregular (force on load)",
+                   choices=("none", "d1", "d2", "irregular"))
+    scale: float = _p(1.0, "-", "assumed", "multiplies d1 or d2", lo=0)
+    irregular_peak: float = _p(20.0, "N", "paper (Section 5B)", "peak of the irregular force",
+                               lo=0)
+    irregular_bandwidth: float = _p(5.0, "Hz", "assumed", "cut-off of the irregular force",
+                                    lo=0, lo_open=True)
+    irregular_seed: int = _p(0, "-", "assumed", "seed of the irregular force", lo=0)
+
+
+@dataclass(frozen=True)
+class Scenario(_Validated):
+    """One run: gravity target, drop height, disturbance, time span and integrator."""
+
+    target: str = _p("moon", "-", "paper", "gravity target", choices=tuple(GRAVITY_TARGETS))
+    h: float = _p(1.0, "m", "paper", "drop height of the load above the support", lo=0)
+    t_final: float = _p(0.5, "s", "assumed", "simulated time span", lo=0, lo_open=True)
+    disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
+    simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)
+
+    def _check_relations(self) -> None:
+        cfg = self.simulator_config
+        if not isinstance(cfg, SimulatorConfig):
+            _fail("Scenario", "simulator_config", cfg, "a pydrake SimulatorConfig")
+        if cfg.integration_scheme not in INTEGRATION_SCHEMES:
+            _fail("Scenario", "simulator_config.integration_scheme", cfg.integration_scheme,
+                  "one of " + ", ".join(INTEGRATION_SCHEMES))
+        if not cfg.max_step_size > 0:
+            _fail("Scenario", "simulator_config.max_step_size", cfg.max_step_size, "(0, inf)", "s")
+        if not cfg.accuracy > 0:
+            _fail("Scenario", "simulator_config.accuracy", cfg.accuracy, "(0, inf)")
+
+    def __eq__(self, other):  # SimulatorConfig (pybind11) has no value equality
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return dump_yaml(self) == dump_yaml(other)
+
+    @property
+    def a_r(self) -> float:
+        """Target gravity magnitude a_r [m/s^2] for g = 9.8."""
+        return GRAVITY_TARGETS[self.target] * G_EARTH
+
+
+# --------------------------------------------------------------------------------------
+# Derived quantities.
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """PAM operating point for a gravity target (paper eq. 11, R-12).
+
+    F_s = M (g - a_r) is the force the PAM holds; u0 the pressure that gives it at
+    (x_p0, 0); K_a, K_b, K_c the partial derivatives of f_y there.
+    """
+
+    a_r: float
+    F_s: float
+    u0: float
+    K_a: float
+    K_b: float
+    K_c: float
+
+
+def operating_point(params: SgoParams, a_r: float) -> OperatingPoint:
+    """Operating point of the PAM for gravity target a_r [m/s^2].
+
+    Raises ValueError if u0 lies outside [u_min, u_max] or the static gain K_c vanishes.
+    """
+    rig, pam, lim = params.rig, params.pam, params.limits
+    if not 0 < a_r < rig.g:
+        raise ValueError(f"a_r = {a_r!r} is invalid: allowed range is (0, {rig.g:g}) m/s^2")
+    F_s = rig.M * (rig.g - a_r)
+    K_c = pam.static_gain(pam.x_p0)
+    if abs(K_c) < 1e-9:
+        raise ValueError(f"PamParams: the static gain K_c = {K_c!r} N/bar at x_p0 = {pam.x_p0} m "
+                         "vanishes; no operating pressure exists")
+    u0 = pam.pressure_for_force(F_s)
+    if not lim.u_min <= u0 <= lim.u_max:
+        raise ValueError(
+            f"PamParams: the operating pressure u0 = {u0:.4g} bar (holding F_s = {F_s:.4g} N at "
+            f"x_p0 = {pam.x_p0} m) is outside the allowed range "
+            f"[{lim.u_min:g}, {lim.u_max:g}] bar of ActuatorLimits.u_min/u_max")
+    K_a = (pam.k11 + pam.k12 * u0) + 2 * (pam.k21 + pam.k22 * u0) * pam.x_p0
+    K_b = pam.b11 + pam.b12 * u0
+    return OperatingPoint(a_r=a_r, F_s=F_s, u0=u0, K_a=K_a, K_b=K_b, K_c=K_c)
+
+
+# --------------------------------------------------------------------------------------
+# YAML in and out, through Drake's typed loader.
+
+
+def _is_dataclass_type(tp) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _field_types(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _check_keys(cls, data, path: str) -> None:
+    """Reject unknown keys with their full path, before Drake's loader sees them."""
+    if data is None:
+        return
+    if not isinstance(data, dict):
+        raise ValueError(f"{path or cls.__name__} must be a mapping of fields, got {data!r}")
+    hints = _field_types(cls)
+    for key, value in data.items():
+        where = f"{path}.{key}" if path else key
+        if key not in hints:
+            raise ValueError(f"unknown key '{where}' in YAML: allowed keys of {cls.__name__} "
+                             f"are {', '.join(sorted(hints))}")
+        expected = hints[key]
+        if _is_dataclass_type(expected):
+            _check_keys(expected, value, where)
+        elif expected in (float, int, bool, str):
+            ok = isinstance(value, expected) and not (expected is not bool and
+                                                       isinstance(value, bool))
+            if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                ok = True
+            if not ok:
+                raise ValueError(f"{where} = {value!r} in YAML has the wrong type: expected "
+                                 f"{expected.__name__}")
+        elif hints[key] is SimulatorConfig and isinstance(value, dict):
+            allowed = [f for f in dir(SimulatorConfig()) if not f.startswith("_")]
+            for sub in value:
+                if sub not in allowed:
+                    raise ValueError(f"unknown key '{where}.{sub}' in YAML: allowed keys of "
+                                     f"SimulatorConfig are {', '.join(sorted(allowed))}")
+
+
+_MUTABLE_TWINS: dict = {}
+
+
+def _mutable_twin(cls):
+    """A non-frozen copy of a frozen dataclass (Drake's loader assigns with setattr)."""
+    if cls in _MUTABLE_TWINS:
+        return _MUTABLE_TWINS[cls]
+    hints = _field_types(cls)
+    specs = []
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if _is_dataclass_type(tp):
+            twin = _mutable_twin(tp)
+            specs.append((f.name, twin, field(default_factory=twin)))
+        elif f.default_factory is not dataclasses.MISSING:
+            specs.append((f.name, tp, field(default_factory=f.default_factory)))
+        else:
+            specs.append((f.name, tp, field(default=f.default)))
+    twin = dataclasses.make_dataclass(cls.__name__, specs)
+    _MUTABLE_TWINS[cls] = twin
+    return twin
+
+
+def _to_twin(obj):
+    twin_cls = _mutable_twin(type(obj))
+    kwargs = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        kwargs[f.name] = _to_twin(value) if dataclasses.is_dataclass(value) else value
+    return twin_cls(**kwargs)
+
+
+def _from_twin(cls, twin):
+    hints = _field_types(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        value = getattr(twin, f.name)
+        tp = hints[f.name]
+        if _is_dataclass_type(tp):
+            value = _from_twin(tp, value)
+        elif tp is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        kwargs[f.name] = value
+    return cls(**kwargs)
+
+
+def load_yaml(cls, *, data: str | None = None, filename=None, defaults=None):
+    """Load an instance of the frozen dataclass ``cls`` from YAML text or a file.
+
+    Fields missing from the YAML keep ``defaults`` (or the class defaults). Unknown keys and
+    values of the wrong type or range raise ``ValueError`` naming the field.
+    """
+    from pydrake.common.yaml import yaml_load, yaml_load_typed
+
+    if (data is None) == (filename is None):
+        raise ValueError("load_yaml needs exactly one of data= or filename=")
+    raw = yaml_load(data=data, filename=None if filename is None else str(filename))
+    _check_keys(cls, raw, "")
+    base = defaults if defaults is not None else cls()
+    try:
+        twin = yaml_load_typed(schema=_mutable_twin(cls), data=data,
+                               filename=None if filename is None else str(filename),
+                               defaults=_to_twin(base))
+    except (RuntimeError, TypeError, ValueError) as err:  # Drake's own type errors
+        raise ValueError(f"YAML does not match {cls.__name__}: {err}") from err
+    return _from_twin(cls, twin)
+
+
+def dump_yaml(obj) -> str:
+    """YAML text of a parameter dataclass (every field, reloadable by :func:`load_yaml`)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return yaml_dump_typed(_to_twin(obj))
+
+
+def save_yaml(obj, filename) -> None:
+    """Write :func:`dump_yaml` of ``obj`` to ``filename``."""
+    from pathlib import Path
+
+    Path(filename).write_text(dump_yaml(obj))
+
+
+def replace_path(obj, dotted_key: str, value):
+    """Copy of ``obj`` with the field at ``dotted_key`` (e.g. ``"rig.m_l"``) set to ``value``.
+
+    Raises ValueError for an unknown key (listing the valid ones) or a value out of range.
+    """
+    head, _, rest = dotted_key.partition(".")
+    names = [f.name for f in dataclasses.fields(obj)]
+    if head not in names:
+        raise ValueError(f"unknown key '{dotted_key}': valid keys of {type(obj).__name__} are "
+                         f"{', '.join(names)}")
+    current = getattr(obj, head)
+    if rest:
+        if dataclasses.is_dataclass(current):
+            return dataclasses.replace(obj, **{head: replace_path(current, rest, value)})
+        if isinstance(current, SimulatorConfig):
+            cfg = SimulatorConfig(**{k: getattr(current, k) for k in (
+                "integration_scheme", "max_step_size", "accuracy", "use_error_control",
+                "start_time", "target_realtime_rate", "publish_every_time_step")})
+            if not hasattr(cfg, rest):
+                raise ValueError(f"unknown key '{dotted_key}' in SimulatorConfig")
+            try:
+                setattr(cfg, rest, value)
+            except TypeError as err:
+                raise ValueError(f"{dotted_key} = {value!r} has the wrong type: {err}") from err
+            return dataclasses.replace(obj, **{head: cfg})
+        raise ValueError(f"unknown key '{dotted_key}': '{head}' has no sub-fields")
+    return dataclasses.replace(obj, **{head: value})
+
+
+def parameter_table(obj, prefix: str = "") -> list[dict]:
+    """Rows (key, value, unit, source, doc) of every field, for documentation."""
+    rows = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            rows.extend(parameter_table(value, key + "."))
+        elif f.metadata:
+            rows.append(dict(key=key, value=value, unit=f.metadata["unit"],
+                             source=f.metadata["source"], doc=f.metadata["doc"]))
+    return rows

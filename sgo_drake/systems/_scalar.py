@@ -1,0 +1,44 @@
+"""Scalar-generic helpers: the same law for float, AutoDiffXd and symbolic Expression.
+
+A Python ``if`` on an Expression fails (comparisons give a Formula), so branches go
+through :func:`ite`, which uses ``pydrake.symbolic.if_then_else`` only when needed.
+AutoDiffXd comparisons return ``bool``, so the chosen branch keeps its derivatives.
+"""
+
+from pydrake.symbolic import Expression, Formula, Variable
+from pydrake.symbolic import if_then_else as _sym_if_then_else
+from pydrake.symbolic import max as _sym_max
+from pydrake.symbolic import min as _sym_min
+
+_SYMBOLIC = (Expression, Variable)
+
+
+def ite(condition, if_true, if_false):
+    """``if_true if condition else if_false`` for every scalar type."""
+    if isinstance(condition, Formula):
+        return _sym_if_then_else(condition, if_true, if_false)
+    return if_true if condition else if_false
+
+
+def smax(a, b):
+    """max(a, b); the derivative is that of the larger argument."""
+    if isinstance(a, _SYMBOLIC) or isinstance(b, _SYMBOLIC):
+        return _sym_max(a, b)
+    return a if a >= b else b
+
+
+def smin(a, b):
+    """min(a, b); the derivative is that of the smaller argument."""
+    if isinstance(a, _SYMBOLIC) or isinstance(b, _SYMBOLIC):
+        return _sym_min(a, b)
+    return a if a <= b else b
+
+
+def clip(x, lo, hi):
+    """x limited to [lo, hi]."""
+    return smin(smax(x, lo), hi)
+
+
+def sign(x):
+    """sgn(x) with sgn(0) = 0 (zero derivative everywhere)."""
+    return ite(x > 0, 1.0, ite(x < 0, -1.0, 0.0))
