@@ -327,7 +327,7 @@ class DisturbanceParams(_Validated):
     irregular_peak: float = _p(20.0, "N", "paper (Section 5B)", "peak of the irregular force",
                                lo=0)
     irregular_bandwidth: float = _p(5.0, "Hz", "assumed", "cut-off of the irregular force",
-                                    lo=0, lo_open=True)
+                                    lo=0.1, lo_open=True)
     irregular_seed: int = _p(0, "-", "assumed", "seed of the irregular force", lo=0)
 
 

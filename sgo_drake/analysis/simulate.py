@@ -1,0 +1,141 @@
+"""Run a built closed loop on Drake's Simulator and return its signals as numpy arrays."""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+
+from sgo_drake.diagrams.signals import SIGNAL_UNITS
+
+
+class SimulationError(RuntimeError):
+    """The integrator failed or the run diverged; ``t_reached`` says how far it got."""
+
+    def __init__(self, message: str, t_reached: float):
+        super().__init__(message)
+        self.t_reached = t_reached
+
+
+@dataclass
+class SimulationResult:
+    """Logged signals by name (1-D arrays on a common time vector ``t``) and run facts."""
+
+    signals: dict
+    units: dict
+    info: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; signals are {', '.join(self.signals)}") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.signals
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.signals["t"]
+
+    @property
+    def names(self) -> list:
+        return list(self.signals)
+
+    def after(self, t0: float) -> np.ndarray:
+        """Boolean mask of the samples at t >= t0."""
+        return self.t >= t0 - 1e-12
+
+    def csv_header(self) -> list:
+        return [f"{name} [{self.units.get(name, '-')}]" for name in self.signals]
+
+    def write_csv(self, path) -> None:
+        """Write every signal as a column, one row per logged time."""
+        columns = np.column_stack([self.signals[n] for n in self.signals])
+        with open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(self.csv_header())
+            for row in columns:
+                writer.writerow([repr(float(v)) for v in row])
+
+
+def _derived_signals(signals: dict, closed_loop) -> None:
+    """Errors a user plots, computed from the logged raw signals."""
+    rig = closed_loop.params.rig
+    if "omega_ref" in signals:
+        signals["omega_error"] = signals["omega"] - signals["omega_ref"]
+        signals["v_ref"] = rig.R * signals["omega_ref"]
+        signals["velocity_error"] = signals["x2_dot"] - signals["v_ref"]
+    if "F_ref" in signals:
+        signals["force_error"] = signals["F_p"] - signals["F_ref"]
+    if "d" in signals:
+        signals["d_total"] = signals["d"] + rig.r * signals.get("d_load", 0.0)
+    if "d_hat" in signals and "d_total" in signals:
+        signals["observer_error"] = signals["d_hat"] - signals["d_total"]
+
+
+def copy_simulator_config(config: SimulatorConfig) -> SimulatorConfig:
+    return SimulatorConfig(
+        integration_scheme=config.integration_scheme, max_step_size=config.max_step_size,
+        accuracy=config.accuracy, use_error_control=config.use_error_control,
+        start_time=config.start_time, target_realtime_rate=config.target_realtime_rate,
+        publish_every_time_step=config.publish_every_time_step)
+
+
+def simulate(closed_loop, t_final: float | None = None,
+             config: SimulatorConfig | None = None) -> SimulationResult:
+    """Simulate ``closed_loop`` (a builder's ``ClosedLoop``) from its initial state.
+
+    ``t_final`` and ``config`` default to the scenario's. The context's accuracy is set to
+    the config's, so witness functions are isolated to it. Raises SimulationError if the
+    integrator fails or a signal becomes non-finite.
+    """
+    scenario = closed_loop.scenario
+    t_final = scenario.t_final if t_final is None else t_final
+    config = copy_simulator_config(scenario.simulator_config if config is None else config)
+    if not t_final > 0:
+        raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
+    diagram = closed_loop.diagram
+    context = diagram.CreateDefaultContext()
+    seed = closed_loop.params.sensors.noise_seed
+    diagram.SetRandomContext(context, RandomGenerator(seed))
+    closed_loop.initialize(context)
+    simulator = Simulator(diagram, context)
+    ApplySimulatorConfig(config, simulator)
+    context.SetAccuracy(config.accuracy)
+    start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(t_final)
+    except RuntimeError as err:
+        raise SimulationError(f"simulation failed at t = {context.get_time():.6g} s: {err}",
+                              context.get_time()) from err
+    wall = time.perf_counter() - start
+    log = closed_loop.logger.FindLog(context)
+    t = np.array(log.sample_times())
+    data = np.array(log.data())
+    signals = {"t": t}
+    for i, name in enumerate(closed_loop.signal_names):
+        signals[name] = data[i].copy()
+    bad = [n for n, v in signals.items() if not np.all(np.isfinite(v))]
+    if bad:
+        first = min(float(t[~np.isfinite(signals[n])][0]) for n in bad)
+        raise SimulationError(f"the run diverged: {', '.join(bad)} became non-finite at "
+                              f"t = {first:.6g} s", first)
+    _derived_signals(signals, closed_loop)
+    units = {name: SIGNAL_UNITS.get(name, "-") for name in signals}
+    stats = simulator.get_integrator()
+    info = dict(t_final=float(t_final), wall_time_s=wall,
+                realtime_factor=(t_final / wall if wall > 0 else math.inf),
+                integration_scheme=config.integration_scheme, accuracy=config.accuracy,
+                max_step_size=config.max_step_size,
+                integrator_steps=int(stats.get_num_steps_taken()),
+                derivative_evaluations=int(stats.get_num_derivative_evaluations()),
+                controller=closed_loop.controller, plant=closed_loop.plant.variant,
+                target=scenario.target, disturbance=scenario.disturbance.kind)
+    return SimulationResult(signals=signals, units=units, info=info)

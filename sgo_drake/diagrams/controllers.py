@@ -1,0 +1,92 @@
+"""Motor-torque controllers for the descent, as pluggable diagram fragments.
+
+A controller is a function ``add(inputs: ControllerInputs) -> ControllerPorts`` registered
+under a name with :func:`register_descent_controller`. The builders look the name up in
+``DESCENT_CONTROLLERS``, so a new controller slots in without touching the builders, the
+results or the CLI. Sampling, torque saturation, measurement noise and the acceleration
+signal are applied by the builder, the same for every controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from sgo_drake.params import SgoParams
+from sgo_drake.systems.pdt_descent_controller import PdTDescentController
+from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver
+
+
+@dataclass
+class ControllerInputs:
+    """What a controller may connect to.
+
+    ``measured`` holds the sensor ports (noisy where noise is on): ``omega``,
+    ``omega_dot``, ``F_p``, ``x1``, ``x1_dot``, ``x2``, ``x2_dot``. ``reference`` holds
+    ``omega_ref``, ``omega_ref_dot``, ``force_ref``. ``params`` is the controller's nominal
+    model (the paper's barred values).
+    """
+
+    builder: object
+    params: SgoParams
+    a_r: float
+    measured: dict
+    reference: dict
+    sample_period: float = 0.0
+
+
+@dataclass
+class ControllerPorts:
+    """What a controller gives back to the builder."""
+
+    tau_command: object  # output port, N m, before saturation
+    tau_applied_inputs: list = field(default_factory=list)  # inputs fed the applied torque
+    logged: dict = field(default_factory=dict)  # extra signals to log, name -> port
+    systems: dict = field(default_factory=dict)  # its systems, by role
+
+
+DESCENT_CONTROLLERS: dict[str, Callable[[ControllerInputs], ControllerPorts]] = {}
+
+
+def register_descent_controller(name: str):
+    """Decorator: make ``add(inputs) -> ControllerPorts`` selectable as ``name``."""
+
+    def decorator(fn):
+        if name in DESCENT_CONTROLLERS:
+            raise ValueError(f"descent controller {name!r} is already registered")
+        DESCENT_CONTROLLERS[name] = fn
+        return fn
+
+    return decorator
+
+
+def add_pdt_observer(ci: ControllerInputs, form: str = "descent"):
+    """The PdT disturbance observer (eq. 15) wired to the measurements."""
+    b = ci.builder
+    observer = b.AddNamedSystem(
+        "pdt_observer", PdTDisturbanceObserver(ci.params.rig, ci.params.observer, form=form,
+                                               sample_period=ci.sample_period))
+    b.Connect(ci.measured["omega"], observer.GetInputPort("omega"))
+    b.Connect(ci.measured["omega_dot"], observer.GetInputPort("omega_dot"))
+    if form == "load_cell":
+        b.Connect(ci.measured["F_p"], observer.GetInputPort("cable_force"))
+    return observer
+
+
+@register_descent_controller("pdtrc")
+def add_pdtrc(ci: ControllerInputs) -> ControllerPorts:
+    """PdT observer (eq. 15) plus PdT robust controller (eq. 22, or eq. 20 if strict)."""
+    b = ci.builder
+    observer = add_pdt_observer(ci)
+    controller = b.AddNamedSystem(
+        "pdtrc", PdTDescentController(ci.params.rig, ci.params.descent, ci.params.limits,
+                                      saturate=False))
+    b.Connect(ci.measured["omega"], controller.GetInputPort("omega"))
+    b.Connect(ci.reference["omega_ref"], controller.GetInputPort("omega_ref"))
+    b.Connect(ci.reference["omega_ref_dot"], controller.GetInputPort("omega_ref_dot"))
+    b.Connect(observer.GetOutputPort("d_hat"), controller.GetInputPort("d_hat"))
+    return ControllerPorts(
+        tau_command=controller.GetOutputPort("tau"),
+        tau_applied_inputs=[observer.GetInputPort("tau_applied")],
+        logged={"d_hat": observer.GetOutputPort("d_hat")},
+        systems={"observer": observer, "controller": controller})

@@ -1,0 +1,52 @@
+"""Logging many named scalar signals through one Drake VectorLogSink.
+
+The builders collect the ports a user would plot into a :class:`SignalSet`; one Multiplexer
+feeds one logger sampled at a fixed period, so every signal shares one time vector.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+
+#: Units of every signal name the builders use (CSV headers read ``name [unit]``).
+SIGNAL_UNITS = {
+    "t": "s", "omega": "rad/s", "omega_ref": "rad/s", "omega_dot": "rad/s^2",
+    "omega_dot_meas": "rad/s^2", "omega_meas": "rad/s", "omega_ref_dot": "rad/s^2",
+    "tau": "N m", "tau_command": "N m", "d": "N m", "d_load": "N", "d_hat": "N m",
+    "F": "N", "F_p": "N", "F_ref": "N", "F_s": "N", "F_g": "N", "F_meas": "N",
+    "x1": "m", "x1_dot": "m/s", "x2": "m", "x2_dot": "m/s", "u": "bar", "u_command": "bar",
+    "phase": "-", "omega_error": "rad/s", "velocity_error": "m/s", "force_error": "N",
+    "observer_error": "N m", "d_total": "N m", "v_ref": "m/s",
+}
+
+
+@dataclass
+class SignalSet:
+    """Ordered named scalar output ports to log."""
+
+    ports: dict = field(default_factory=dict)
+
+    def add(self, name: str, port) -> None:
+        if name in self.ports:
+            raise ValueError(f"signal {name!r} is logged twice")
+        if port.size() != 1:
+            raise ValueError(f"signal {name!r} has size {port.size()}; log scalar ports only")
+        self.ports[name] = port
+
+    @property
+    def names(self) -> list:
+        return list(self.ports)
+
+
+def add_signal_logger(builder, signals: SignalSet, period: float):
+    """Mux every signal of ``signals`` into one VectorLogSink published every ``period`` s."""
+    if not period > 0:
+        raise ValueError(f"log period = {period!r} is invalid: allowed range is (0, inf) s")
+    mux = builder.AddNamedSystem("signal_mux", Multiplexer([1] * len(signals.ports)))
+    for i, port in enumerate(signals.ports.values()):
+        builder.Connect(port, mux.get_input_port(i))
+    logger = LogVectorOutput(mux.get_output_port(), builder, period)
+    logger.set_name("signal_logger")
+    return logger
