@@ -279,6 +279,87 @@ class SensorParams(_Validated):
                                choices=(False, True))
 
 
+# Baselines of the paper (Section 4): FF-PID [46] and OF-MPC [39]. "Tuned honestly":
+# every default follows a stated rule, not a value picked to make a baseline look weak.
+
+#: Rules of :func:`sgo_drake.systems.ff_pid_controller.ffpid_gains`.
+FFPID_GAIN_RULES = ("double_pole", "pdtrc_poles", "manual")
+
+#: QP solvers of the OF-MPC (Drake's ``ClarabelSolver`` and ``OsqpSolver``).
+MPC_SOLVERS = ("clarabel", "osqp")
+
+#: State observers of the OF-MPC.
+MPC_OBSERVERS = ("kalman", "luenberger")
+
+
+@dataclass(frozen=True)
+class FfPidParams(_Validated):
+    """Feedforward PID on the drum-speed error (the paper's FF-PID baseline [46]).
+
+    ``rule`` picks the gains (``ffpid_gains``): ``double_pole`` places both roots of the
+    PI error dynamics ``J s^2 + (c_r + K_p) s + K_i`` at ``-bandwidth_scale * p_bl``, where
+    ``p_bl = (K_bl + c_r) / J`` (about 815.8 1/s) is the PdTRC boundary-layer pole;
+    ``pdtrc_poles`` places them at ``-p_bl`` and ``-p_o`` (the PdTDO linear pole, about
+    1139 1/s), i.e. the same linear closed loop as PdTRC + PdTDO; ``manual`` uses ``kp``,
+    ``ki``, ``kd``. The rules give ``K_d = 0``: the error dynamics of the reduced model are
+    of first order in ``w``, so the PI places both closed-loop roots and a derivative term
+    would only act on the acceleration (see the controller's docstring).
+    """
+
+    rule: str = _p("double_pole", "-", "assumed (bandwidth of PdTRC's boundary layer)",
+                   "gain rule", choices=FFPID_GAIN_RULES)
+    bandwidth_scale: float = _p(1.0, "-", "assumed", "multiplies the placed pole(s)",
+                                lo=0, lo_open=True)
+    kp: float = _p(0.0, "N m s/rad", "assumed", "proportional gain (rule manual)", lo=0)
+    ki: float = _p(0.0, "N m/rad", "assumed", "integral gain (rule manual)", lo=0)
+    kd: float = _p(0.0, "N m s^2/rad", "assumed", "derivative gain (rule manual)", lo=0)
+    derivative_time_constant: float = _p(1e-3, "s", "assumed",
+                                         "filter T_f of the derivative term (used if kd > 0)",
+                                         lo=0, lo_open=True)
+    anti_windup: str = _p("back_calculation", "-", "assumed",
+                          "integrator anti-windup at the torque limits",
+                          choices=("back_calculation", "none"))
+    tracking_time_ratio: float = _p(1.0, "-", "assumed (T_t = T_i, Astrom-Hagglund)",
+                                    "back-calculation time T_t as a multiple of T_i = K_p/K_i",
+                                    lo=0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class OfMpcParams(_Validated):
+    """Output-feedback linear MPC (the paper's OF-MPC baseline [39]).
+
+    Model: the reduced descent model (paper eq. 7) discretised with a zero-order hold at
+    ``period``, augmented with a constant drum-torque disturbance. Cost over ``horizon``
+    steps: ``tracking_weight * (omega - omega_ref)^2 + torque_rate_weight * (Delta tau)^2``.
+    Defaults from the sweep documented in ``OutputFeedbackMpcController``.
+    """
+
+    period: float = _p(1e-3, "s", "assumed (1 kHz)", "control period h", lo=0, lo_open=True)
+    horizon: int = _p(20, "-", "assumed", "prediction and control horizon N (steps)", lo=1,
+                      hi=500)
+    tracking_weight: float = _p(1.0, "1/(rad/s)^2", "assumed (normalisation)",
+                                "weight q of the squared speed error", lo=0, lo_open=True)
+    torque_rate_weight: float = _p(1e-6, "1/(N m)^2", "tuned (sweep on d2, see docstring)",
+                                   "weight r of the squared torque step", lo=0, lo_open=True)
+    observer: str = _p("kalman", "-", "assumed", "steady-state Kalman filter or Luenberger",
+                       choices=MPC_OBSERVERS)
+    omega_noise_std: float = _p(1e-4, "rad/s", "assumed (encoder-speed noise floor)",
+                                "speed-noise std of the Kalman filter (the descent adder uses "
+                                "at least sensors.omega_noise_std)", lo=0, lo_open=True)
+    disturbance_rate_std: float = _p(13 * math.pi, "N m/s", "d2: max |d_dot| = 13 pi",
+                                     "random-walk rate std of the disturbance (Kalman)",
+                                     lo=0, lo_open=True)
+    observer_pole: float = _p(1139.0, "1/s", "assumed (the PdTDO's linear pole)",
+                              "both estimator poles at exp(-observer_pole h) (Luenberger)",
+                              lo=0, lo_open=True)
+    solver: str = _p("clarabel", "-", "assumed (interior point: bounds met to 1e-8)",
+                     "QP solver", choices=MPC_SOLVERS)
+
+    def _check_relations(self) -> None:
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int):
+            _fail("OfMpcParams", "horizon", self.horizon, "an integer in [1, 500]")
+
+
 @dataclass(frozen=True)
 class Specs(_Validated):
     """Objectives of the paper (Section 2.3, 4)."""
@@ -300,6 +381,8 @@ class SgoParams(_Validated):
     descent: DescentControllerParams = field(default_factory=DescentControllerParams)
     landing: LandingControllerParams = field(default_factory=LandingControllerParams)
     sensors: SensorParams = field(default_factory=SensorParams)
+    ffpid: FfPidParams = field(default_factory=FfPidParams)
+    ofmpc: OfMpcParams = field(default_factory=OfMpcParams)
     specs: Specs = field(default_factory=Specs)
 
 

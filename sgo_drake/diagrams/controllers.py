@@ -43,6 +43,7 @@ class ControllerPorts:
     tau_applied_inputs: list = field(default_factory=list)  # inputs fed the applied torque
     logged: dict = field(default_factory=dict)  # extra signals to log, name -> port
     systems: dict = field(default_factory=dict)  # its systems, by role
+    holds_output: bool = False  # a discrete controller: the builder adds no zero-order hold
 
 
 DESCENT_CONTROLLERS: dict[str, Callable[[ControllerInputs], ControllerPorts]] = {}
@@ -90,3 +91,6 @@ def add_pdtrc(ci: ControllerInputs) -> ControllerPorts:
         tau_applied_inputs=[observer.GetInputPort("tau_applied")],
         logged={"d_hat": observer.GetOutputPort("d_hat")},
         systems={"observer": observer, "controller": controller})
+
+
+from sgo_drake.diagrams import baseline_controllers  # noqa: E402,F401  (registers ffpid, ofmpc)

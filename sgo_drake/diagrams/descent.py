@@ -52,6 +52,11 @@ class ClosedLoop:
     def initialize(self, root_context) -> None:
         """Set the plant's initial state and the filters' states in ``root_context``."""
         set_plant_state(self.plant, root_context, self.initial_state)
+        hold = self.systems.get("torque_hold")
+        if hold is not None:  # the hold starts at the torque of the initial state
+            lim = self.params.limits
+            tau0 = min(max(self.initial_state.tau, lim.tau_min), lim.tau_max)
+            hold.GetMyMutableContextFromRoot(root_context).SetDiscreteState([tau0])
         deriv = self.systems.get("acceleration_filter")
         if deriv is not None:
             ctx = deriv.GetMyMutableContextFromRoot(root_context)
@@ -113,7 +118,7 @@ def add_sensors(builder, params: SgoParams, plant: PlantHandles, period: float, 
 
 
 def add_torque_path(builder, params: SgoParams, tau_command, period: float, systems: dict):
-    """Controller torque -> saturation (if on) -> zero-order hold (if sampled)."""
+    """Controller torque -> saturation (if on) -> zero-order hold (if period > 0)."""
     tau = tau_command
     if params.sensors.saturate_torque:
         sat = builder.AddNamedSystem("torque_saturation", Saturation(
@@ -168,7 +173,8 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                           reference=reference, sample_period=period)
     ports = DESCENT_CONTROLLERS[controller](ci)
     systems.update(ports.systems)
-    tau = add_torque_path(builder, params, ports.tau_command, period, systems)
+    hold = 0.0 if ports.holds_output else period
+    tau = add_torque_path(builder, params, ports.tau_command, hold, systems)
     builder.Connect(tau, ph.inputs["tau"])
     for port in ports.tau_applied_inputs:
         builder.Connect(tau, port)

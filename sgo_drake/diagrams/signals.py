@@ -19,6 +19,7 @@ SIGNAL_UNITS = {
     "x1": "m", "x1_dot": "m/s", "x2": "m", "x2_dot": "m/s", "u": "bar", "u_command": "bar",
     "phase": "-", "omega_error": "rad/s", "velocity_error": "m/s", "force_error": "N",
     "observer_error": "N m", "d_total": "N m", "v_ref": "m/s",
+    "tau_feedforward": "N m", "qp_failures": "-", "qp_slow_solves": "-", "qp_solve_time": "s",
 }
 
 

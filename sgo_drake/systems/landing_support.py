@@ -4,7 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import SupportParams
-from sgo_drake.systems._scalar import ite, smax
+from sgo_drake._scalar import ite, smax
 
 
 def support_force(support: SupportParams, x2, x2_dot):

@@ -4,7 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, RigParams
-from sgo_drake.systems._scalar import clip, ite, sign, smax
+from sgo_drake._scalar import clip, ite, sign, smax
 
 
 def _weights(controller: DescentControllerParams):

@@ -158,6 +158,8 @@ def PdTDisturbanceObserver_(T):
             return self.rate(self.d_hat_value(context) - self.d_ap(context))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self.is_discrete:  # no continuous state: nothing to write
+                return
             derivatives.get_mutable_vector().SetAtIndex(0, self.d_hat_dot(context))
 
         def _discrete_update(self, context, discrete_state):

@@ -13,25 +13,36 @@ from pydrake.symbolic import min as _sym_min
 _SYMBOLIC = (Expression, Variable)
 
 
+def _like(chosen, other):
+    """``chosen``, carrying ``other``'s derivative layout when ``chosen`` is a bare float.
+
+    Drake 1.51's Linearize crashes (SIGSEGV) on an AutoDiffXd output with no derivatives,
+    so a branch that picks a constant (a limit, a zero force) must still be AutoDiffXd.
+    """
+    if isinstance(chosen, (int, float)) and not isinstance(other, (int, float)):
+        return chosen + 0.0 * other
+    return chosen
+
+
 def ite(condition, if_true, if_false):
     """``if_true if condition else if_false`` for every scalar type."""
     if isinstance(condition, Formula):
         return _sym_if_then_else(condition, if_true, if_false)
-    return if_true if condition else if_false
+    return _like(if_true, if_false) if condition else _like(if_false, if_true)
 
 
 def smax(a, b):
     """max(a, b); the derivative is that of the larger argument."""
     if isinstance(a, _SYMBOLIC) or isinstance(b, _SYMBOLIC):
         return _sym_max(a, b)
-    return a if a >= b else b
+    return _like(a, b) if a >= b else _like(b, a)
 
 
 def smin(a, b):
     """min(a, b); the derivative is that of the smaller argument."""
     if isinstance(a, _SYMBOLIC) or isinstance(b, _SYMBOLIC):
         return _sym_min(a, b)
-    return a if a <= b else b
+    return _like(a, b) if a <= b else _like(b, a)
 
 
 def clip(x, lo, hi):

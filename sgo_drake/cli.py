@@ -1,0 +1,129 @@
+"""The ``sgo-drake`` command line.
+
+Exit codes: 0 success, 1 the simulation failed or diverged, 2 bad usage or bad parameters.
+Errors are one line on stderr saying what to do; nothing is written for a failed run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from sgo_drake.scenarios import SCENARIOS
+
+DISTURBANCES = ("none", "d1", "d2", "irregular")
+
+
+def _controller_names():
+    from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS
+
+    return sorted(DESCENT_CONTROLLERS)
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _cmd_simulate(args) -> int:
+    from sgo_drake.analysis.simulate import SimulationError
+    from sgo_drake.output import atomic_output_dir, check_output_dir
+    from sgo_drake.plotting import descent_figure, save_figure
+    from sgo_drake.scenarios import dump_run_config, resolve_run, run
+
+    try:
+        config = resolve_run(args.scenario, controller=args.controller, plant=args.plant,
+                             disturbance=args.disturbance, t_final=args.t_final,
+                             config_file=args.config, overrides=args.set or ())
+        check_output_dir(args.out, args.force)
+    except (ValueError, FileExistsError, OSError) as err:
+        print(f"sgo-drake simulate: error: {err}", file=sys.stderr)
+        return 2
+    try:
+        result, metrics = run(config)
+    except SimulationError as err:
+        print(f"sgo-drake simulate: {err} (no output written)", file=sys.stderr)
+        return 1
+    except ValueError as err:
+        print(f"sgo-drake simulate: error: {err}", file=sys.stderr)
+        return 2
+    summary = {"scenario": config.scenario_name, "controller": config.controller,
+               "plant": config.plant, "target": config.scenario.target,
+               "disturbance": config.scenario.disturbance.kind,
+               "t_final": config.scenario.t_final,
+               "metrics": {k: _json_safe(v) for k, v in metrics.items()},
+               "run": {k: _json_safe(v) for k, v in result.info.items()}}
+    with atomic_output_dir(args.out, args.force) as tmp:
+        result.write_csv(tmp / "signals.csv")
+        (tmp / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (tmp / "params.yaml").write_text(dump_run_config(config))
+        title = (f"{config.scenario_name}, {config.controller}, {config.plant} plant, "
+                 f"disturbance {config.scenario.disturbance.kind}")
+        save_figure(descent_figure(result, title, config.params.descent.T_p), tmp / "plot.png")
+    _print_summary(summary, args.out)
+    return 0
+
+
+def _print_summary(summary: dict, out) -> None:
+    m = summary["metrics"]
+    print(f"{summary['scenario']} | controller {summary['controller']} | plant "
+          f"{summary['plant']} | disturbance {summary['disturbance']} | "
+          f"{summary['t_final']:g} s simulated")
+    for key in ("force_error_max", "force_error_max_after_Tp", "velocity_error_max_after_Tp",
+                "observer_error_max_after_To", "settling_time_force", "torque_saturated_s",
+                "wall_time_s", "realtime_factor"):
+        if key in m and m[key] is not None:
+            print(f"  {key:32s} {m[key]:.6g}")
+    print(f"wrote {out}/signals.csv, metrics.json, params.yaml, plot.png")
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sgo-drake",
+        description="Simulate and analyse suspension-based gravity offloading rigs "
+                    "(Yan et al., Aerospace 2025) on Drake.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    sim = sub.add_parser(
+        "simulate", help="simulate one scenario and write signals, metrics, params, plot",
+        description="Simulate one scenario with one controller. Writes into --out: "
+                    "signals.csv (one column per signal, units in brackets), metrics.json, "
+                    "params.yaml (every resolved parameter; reload with --config) and "
+                    "plot.png. Scenarios: " + "; ".join(
+                        f"{k}: {v.description}" for k, v in SCENARIOS.items()))
+    sim.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name")
+    sim.add_argument("--controller", choices=_controller_names(), default=None,
+                     help="motor controller (default: pdtrc, the paper's PdT robust control)")
+    sim.add_argument("--disturbance", choices=DISTURBANCES, default=None,
+                     help="d1, d2: drum torque (N m) of paper Section 4.1; irregular: seeded "
+                          "band-limited force on the load (20 N peak); default none")
+    sim.add_argument("--plant", choices=("reduced", "full"), default=None,
+                     help="reduced: the paper's eq. 7 (rigid PAM); full: the two-DOF rig with "
+                          "PAM and landing support (default reduced)")
+    sim.add_argument("--t-final", type=float, default=None, metavar="S",
+                     help="simulated time in seconds (default: the scenario's)")
+    sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    sim.add_argument("--force", action="store_true",
+                     help="replace --out if it exists and is not empty")
+    sim.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override one parameter, e.g. rig.m_l=50, descent.k=10, "
+                          "observer.gain_form=tangent, t_final=0.5, sensors.sample_period=2e-4, "
+                          "simulator_config.integration_scheme=radau3 (repeatable)")
+    sim.add_argument("--config", metavar="FILE.yaml",
+                     help="a params.yaml of an earlier run (applied before --set)")
+    sim.set_defaults(func=_cmd_simulate)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

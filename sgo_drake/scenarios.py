@@ -1,0 +1,154 @@
+"""The paper's runs by name: scenario name -> parameters, builder and metrics.
+
+A :class:`RunConfig` holds every resolved parameter of one run; it is what ``params.yaml``
+stores and what ``--config`` reloads. :func:`resolve_run` applies, in order, the named
+scenario's defaults, a YAML file, and ``KEY=VALUE`` overrides; :func:`run` builds,
+simulates and measures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from sgo_drake.params import (DisturbanceParams, Scenario, SgoParams, dump_yaml, load_yaml)
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    """A named run: which phase it exercises and its defaults."""
+
+    phase: str  # "descent"
+    target: str
+    t_final: float
+    description: str
+    disturbance: str = "none"
+
+
+SCENARIOS = {
+    "descent-moon": ScenarioSpec(
+        "descent", "moon", 1.1,
+        "lunar descent from rest at h = 1 m (paper Section 4.1, Figs. 3, 4, 6); touchdown "
+        "would be at 1.107 s"),
+    "descent-mars": ScenarioSpec(
+        "descent", "mars", 0.73,
+        "Martian descent from rest at h = 1 m (paper Section 4.1, Figs. 3, 5, 7); touchdown "
+        "would be at 0.733 s"),
+}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything one run needs; ``params.yaml`` is this object."""
+
+    scenario_name: str = "descent-moon"
+    controller: str = "pdtrc"
+    plant: str = "reduced"
+    scenario: Scenario = field(default_factory=Scenario)
+    params: SgoParams = field(default_factory=SgoParams)
+
+    def __post_init__(self):
+        if self.scenario_name not in SCENARIOS:
+            raise ValueError(f"scenario = {self.scenario_name!r} is invalid: allowed values "
+                             f"are {', '.join(SCENARIOS)}")
+        from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS
+        from sgo_drake.diagrams.plant import PLANT_VARIANTS
+
+        if self.controller not in DESCENT_CONTROLLERS:
+            raise ValueError(f"controller = {self.controller!r} is invalid: allowed values are "
+                             f"{', '.join(sorted(DESCENT_CONTROLLERS))}")
+        if self.plant not in PLANT_VARIANTS:
+            raise ValueError(f"plant = {self.plant!r} is invalid: allowed values are "
+                             f"{', '.join(PLANT_VARIANTS)}")
+
+
+def default_run(name: str) -> RunConfig:
+    """The named scenario's defaults."""
+    if name not in SCENARIOS:
+        raise ValueError(f"scenario = {name!r} is invalid: allowed values are "
+                         f"{', '.join(SCENARIOS)}")
+    spec = SCENARIOS[name]
+    scenario = Scenario(target=spec.target, t_final=spec.t_final,
+                        disturbance=DisturbanceParams(kind=spec.disturbance))
+    return RunConfig(scenario_name=name, scenario=scenario)
+
+
+def _nested_yaml(dotted_key: str, value_text: str) -> str:
+    parts = dotted_key.split(".")
+    lines = [" " * (2 * i) + f"{p}:" for i, p in enumerate(parts)]
+    lines[-1] += f" {value_text}"
+    return "\n".join(lines) + "\n"
+
+
+def _full_key(key: str) -> str:
+    """Allow ``rig.m_l`` for ``params.rig.m_l`` and ``t_final`` for ``scenario.t_final``."""
+    import dataclasses
+
+    head = key.split(".")[0]
+    if head in {f.name for f in dataclasses.fields(RunConfig)}:
+        return key
+    if head in {f.name for f in dataclasses.fields(SgoParams)}:
+        return "params." + key
+    if head in {f.name for f in dataclasses.fields(Scenario)}:
+        return "scenario." + key
+    return key
+
+
+def apply_override(config: RunConfig, assignment: str) -> RunConfig:
+    """``config`` with one ``KEY=VALUE`` applied (the value is read as YAML)."""
+    key, sep, value = assignment.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ValueError(f"--set {assignment!r} is invalid: expected KEY=VALUE, "
+                         "e.g. rig.m_l=50 or scenario.t_final=0.5")
+    return load_yaml(RunConfig, data=_nested_yaml(_full_key(key), value.strip() or "''"),
+                     defaults=config)
+
+
+def resolve_run(name: str, *, controller: str | None = None, plant: str | None = None,
+                disturbance: str | None = None, t_final: float | None = None,
+                config_file=None, overrides=()) -> RunConfig:
+    """Defaults of scenario ``name``, then ``config_file``, then options and overrides."""
+    config = default_run(name)
+    if config_file is not None:
+        config = load_yaml(RunConfig, filename=config_file, defaults=config)
+        if config.scenario_name != name:
+            config = replace(config, scenario_name=name)
+    if controller is not None:
+        config = replace(config, controller=controller)
+    if plant is not None:
+        config = replace(config, plant=plant)
+    scenario = config.scenario
+    if disturbance is not None:
+        scenario = replace(scenario, disturbance=replace(scenario.disturbance, kind=disturbance))
+    if t_final is not None:
+        scenario = replace(scenario, t_final=t_final)
+    config = replace(config, scenario=scenario)
+    for assignment in overrides:
+        config = apply_override(config, assignment)
+    return config
+
+
+def build(config: RunConfig, log_period: float = 1e-3):
+    """The closed loop of ``config``."""
+    spec = SCENARIOS[config.scenario_name]
+    if spec.phase == "descent":
+        from sgo_drake.diagrams.descent import build_descent
+
+        return build_descent(config.params, config.scenario, config.controller, config.plant,
+                             log_period=log_period)
+    raise ValueError(f"scenario phase {spec.phase!r} has no builder")
+
+
+def run(config: RunConfig, log_period: float = 1e-3):
+    """Build, simulate and measure ``config``. Returns (result, metrics)."""
+    from sgo_drake.analysis.metrics import descent_metrics
+    from sgo_drake.analysis.simulate import simulate
+
+    closed_loop = build(config, log_period)
+    result = simulate(closed_loop)
+    metrics = descent_metrics(result, config.params)
+    return result, metrics
+
+
+def dump_run_config(config: RunConfig) -> str:
+    return dump_yaml(config)
