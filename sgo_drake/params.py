@@ -420,6 +420,9 @@ class Scenario(_Validated):
 
     target: str = _p("moon", "-", "paper", "gravity target", choices=tuple(GRAVITY_TARGETS))
     h: float = _p(1.0, "m", "paper", "drop height of the load above the support", lo=0)
+    start: str = _p("equilibrium", "-", "R-4",
+                    "initial state: descent equilibrium (x_p0, u0) or a 1 g hang at u0",
+                    choices=("equilibrium", "hang"))
     t_final: float = _p(0.5, "s", "assumed", "simulated time span", lo=0, lo_open=True)
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)

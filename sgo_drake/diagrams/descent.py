@@ -22,7 +22,7 @@ from pydrake.systems.primitives import (Adder, ConstantVectorSource, Gain, Rando
 
 from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS, ControllerInputs
 from sgo_drake.diagrams.plant import (PlantHandles, PlantState, add_plant,
-                                      descent_equilibrium, set_plant_state)
+                                      descent_equilibrium, hang_at_1g, set_plant_state)
 from sgo_drake.diagrams.signals import SIGNAL_UNITS, SignalSet, add_signal_logger
 from sgo_drake.params import Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
@@ -200,7 +200,10 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
 
     diagram = builder.Build()
     diagram.set_name(f"descent_{scenario.target}_{controller}_{plant}")
-    initial = descent_equilibrium(params, a_r, scenario.h)
+    if scenario.start == "hang":  # released from a static 1 g hang at u0
+        initial = hang_at_1g(params, scenario.h, op.u0)
+    else:
+        initial = descent_equilibrium(params, a_r, scenario.h)
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario, controller=controller,
                       plant=ph, logger=logger, signal_names=signals.names,
                       initial_state=initial, systems=systems)

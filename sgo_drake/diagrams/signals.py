@@ -20,6 +20,11 @@ SIGNAL_UNITS = {
     "phase": "-", "omega_error": "rad/s", "velocity_error": "m/s", "force_error": "N",
     "observer_error": "N m", "d_total": "N m", "v_ref": "m/s",
     "tau_feedforward": "N m", "qp_failures": "-", "qp_slow_solves": "-", "qp_solve_time": "s",
+    # landing and mission runs
+    "x_p": "m", "s2": "m/s", "u_unsaturated": "bar", "u_landing": "bar",
+    "tau_descent": "N m", "tau_landing": "N m", "d_load_hat": "N", "d_hat_landing": "N m",
+    "u_unsaturated_landing": "bar", "qp_failures_landing": "-",
+    "qp_slow_solves_landing": "-", "qp_solve_time_landing": "s",
 }
 
 

@@ -1,0 +1,114 @@
+"""The sgo-drake command line, end to end (in-process and as the installed console script)."""
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from sgo_drake.cli import main
+from sgo_drake.params import load_yaml
+from sgo_drake.scenarios import RunConfig
+
+FILES = {"signals.csv", "metrics.json", "params.yaml", "plot.png"}
+
+
+def test_simulate_writes_the_four_files(tmp_path):
+    out = tmp_path / "run"
+    rc = main(["simulate", "descent-moon", "--controller", "pdtrc", "--disturbance", "d2",
+               "--out", str(out), "--t-final", "0.2"])
+    assert rc == 0
+    assert {p.name for p in out.iterdir()} == FILES
+    with open(out / "signals.csv") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    for col in ("t [s]", "omega [rad/s]", "omega_ref [rad/s]", "tau [N m]", "d [N m]",
+                "d_hat [N m]", "F_p [N]", "F_ref [N]", "force_error [N]"):
+        assert col in header
+    assert len(rows) == 1 + 201  # 1 ms logging over 0.2 s, both ends included
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["metrics"]["force_error_max_after_Tp"] < 1.0
+    config = load_yaml(RunConfig, filename=out / "params.yaml")
+    assert config.scenario.disturbance.kind == "d2" and config.scenario.t_final == 0.2
+    assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_params_yaml_reproduces_the_run(tmp_path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    assert main(["simulate", "descent-mars", "--disturbance", "d1", "--t-final", "0.1",
+                 "--set", "descent.k=15", "--out", str(first)]) == 0
+    assert main(["simulate", "descent-mars", "--config", str(first / "params.yaml"),
+                 "--out", str(second)]) == 0
+    a = json.loads((first / "metrics.json").read_text())["metrics"]
+    b = json.loads((second / "metrics.json").read_text())["metrics"]
+    assert a["force_error_max"] == b["force_error_max"]
+    assert (first / "params.yaml").read_text() == (second / "params.yaml").read_text()
+
+
+def test_bad_set_value_exits_2_naming_the_field(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["simulate", "descent-moon", "--set", "observer.delta_o=1.5", "--out", str(out)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "ObserverParams.delta_o" in err and "1.5" in err
+    assert not out.exists()
+
+
+def test_unknown_set_key_lists_valid_keys(tmp_path, capsys):
+    rc = main(["simulate", "descent-moon", "--set", "rig.mass=3", "--out", str(tmp_path / "x")])
+    assert rc == 2
+    assert "allowed keys of RigParams" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "descent-venus", "--out", "x"],
+    ["simulate", "descent-moon", "--controller", "lqr", "--out", "x"],
+])
+def test_unknown_choice_exits_2_listing_choices(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice" in err and "descent-moon" in err or "pdtrc" in err
+
+
+def test_nonempty_output_folder_is_refused_unless_force(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    rc = main(["simulate", "descent-moon", "--t-final", "0.05", "--out", str(out)])
+    assert rc == 2 and "--force" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "mine"
+    assert main(["simulate", "descent-moon", "--t-final", "0.05", "--out", str(out),
+                 "--force"]) == 0
+    assert {p.name for p in out.iterdir()} == FILES
+
+
+def test_failed_run_writes_nothing(tmp_path, capsys):
+    """Fixed-step explicit Euler at 1 ms with T_p = 0.5 ms (a loop pole near 4e4 1/s, far
+    beyond the step's stability limit) and the torque limits off: the run blows up."""
+    out = tmp_path / "run"
+    rc = main(["simulate", "descent-moon", "--t-final", "0.5", "--disturbance", "d2",
+               "--out", str(out), "--set", "descent.T_p=0.0005",
+               "--set", "sensors.saturate_torque=false",
+               "--set", "simulator_config.integration_scheme=explicit_euler",
+               "--set", "simulator_config.use_error_control=false"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "diverged" in err or "failed" in err
+    assert not out.exists()
+    assert not list(tmp_path.iterdir())  # no temporary folder left behind
+
+
+def test_console_script_help_explains_every_option():
+    exe = shutil.which("sgo-drake") or [sys.executable, "-m", "sgo_drake.cli"]
+    cmd = [exe] if isinstance(exe, str) else exe
+    top = subprocess.run(cmd + ["--help"], capture_output=True, text=True, check=True).stdout
+    assert "simulate" in top
+    sim = subprocess.run(cmd + ["simulate", "--help"], capture_output=True, text=True,
+                         check=True).stdout
+    for option in ("--controller", "--disturbance", "--plant", "--t-final", "--out", "--set",
+                   "--config", "--force"):
+        assert option in sim
