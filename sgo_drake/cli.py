@@ -67,6 +67,42 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from sgo_drake.analysis.simulate import SimulationError
+    from sgo_drake.output import atomic_output_dir, check_output_dir
+    from sgo_drake.plotting import comparison_figure, save_figure
+    from sgo_drake.scenarios import compare, comparison_markdown, resolve_run
+
+    try:
+        config = resolve_run(args.scenario, plant=args.plant, disturbance=args.disturbance,
+                             t_final=args.t_final, config_file=args.config,
+                             overrides=args.set or ())
+        check_output_dir(args.out, args.force)
+    except (ValueError, FileExistsError, OSError) as err:
+        print(f"sgo-drake compare: error: {err}", file=sys.stderr)
+        return 2
+    try:
+        results, metrics = compare(config, args.controllers)
+    except SimulationError as err:
+        print(f"sgo-drake compare: {err} (no output written)", file=sys.stderr)
+        return 1
+    table = {name: {k: _json_safe(v) for k, v in m.items()} for name, m in metrics.items()}
+    with atomic_output_dir(args.out, args.force) as tmp:
+        (tmp / "comparison.json").write_text(json.dumps(
+            {"scenario": config.scenario_name, "plant": config.plant,
+             "disturbance": config.scenario.disturbance.kind,
+             "t_final": config.scenario.t_final, "metrics": table}, indent=2) + "\n")
+        markdown = comparison_markdown(config, metrics)
+        (tmp / "comparison.md").write_text(markdown)
+        title = (f"{config.scenario_name}, {config.plant} plant, disturbance "
+                 f"{config.scenario.disturbance.kind}")
+        save_figure(comparison_figure(results, title, config.params.descent.T_p),
+                    tmp / "comparison.png")
+    print(markdown, end="")
+    print(f"wrote {args.out}/comparison.png, comparison.md, comparison.json")
+    return 0
+
+
 def _print_summary(summary: dict, out) -> None:
     m = summary["metrics"]
     print(f"{summary['scenario']} | controller {summary['controller']} | plant "
@@ -116,6 +152,29 @@ def make_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", metavar="FILE.yaml",
                      help="a params.yaml of an earlier run (applied before --set)")
     sim.set_defaults(func=_cmd_simulate)
+
+    cmp_ = sub.add_parser(
+        "compare", help="run PdTRC and the baselines on one scenario, side by side",
+        description="Run several controllers on one scenario. Writes into --out: "
+                    "comparison.png (force-error and velocity-error traces), comparison.md "
+                    "and comparison.json (their metrics).")
+    cmp_.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name")
+    cmp_.add_argument("--controllers", nargs="+", choices=_controller_names(),
+                      default=["pdtrc", "ffpid", "ofmpc"], metavar="C",
+                      help="controllers to compare (default: pdtrc ffpid ofmpc)")
+    cmp_.add_argument("--disturbance", choices=DISTURBANCES, default="d2",
+                      help="disturbance (default d2, the paper's Figs. 6-7)")
+    cmp_.add_argument("--plant", choices=("reduced", "full"), default=None,
+                      help="plant model (default reduced, the paper's eq. 7)")
+    cmp_.add_argument("--t-final", type=float, default=None, metavar="S",
+                      help="simulated time in seconds (default: the scenario's)")
+    cmp_.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    cmp_.add_argument("--force", action="store_true",
+                      help="replace --out if it exists and is not empty")
+    cmp_.add_argument("--set", action="append", metavar="KEY=VALUE",
+                      help="override one parameter (as for simulate; repeatable)")
+    cmp_.add_argument("--config", metavar="FILE.yaml", help="a params.yaml to start from")
+    cmp_.set_defaults(func=_cmd_compare)
     return parser
 
 

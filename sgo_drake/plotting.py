@@ -36,3 +36,22 @@ def descent_figure(result, title: str = "", T_p: float | None = None):
 def save_figure(fig, path) -> None:
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def comparison_figure(results: dict, title: str = "", T_p: float | None = None):
+    """Force-error and velocity-error traces of several runs (controller -> result)."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True, constrained_layout=True)
+    for name, result in results.items():
+        axes[0].plot(result.t, result["force_error"], lw=1.0, label=name)
+        axes[1].plot(result.t, result["velocity_error"], lw=1.0, label=name)
+    axes[0].set_ylabel("F - F_r [N]")
+    axes[1].set_ylabel("velocity error [m/s]")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+        if T_p is not None:
+            ax.axvline(T_p, color="k", lw=0.6, ls=":")
+    if title:
+        fig.suptitle(title)
+    return fig

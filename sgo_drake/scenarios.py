@@ -152,3 +152,40 @@ def run(config: RunConfig, log_period: float = 1e-3):
 
 def dump_run_config(config: RunConfig) -> str:
     return dump_yaml(config)
+
+
+#: Metrics tabled by ``compare`` (name, unit).
+COMPARISON_METRICS = (
+    ("force_error_max", "N"), ("force_error_max_after_Tp", "N"),
+    ("velocity_error_max_after_Tp", "m/s"), ("settling_time_force", "s"),
+    ("torque_saturated_s", "s"), ("qp_failures", "-"), ("qp_slow_solves", "-"),
+    ("wall_time_s", "s"), ("realtime_factor", "-"),
+)
+
+
+def compare(config: RunConfig, controllers=("pdtrc", "ffpid", "ofmpc")):
+    """Run ``config`` once per controller. Returns ({name: result}, {name: metrics})."""
+    results, metrics = {}, {}
+    for name in controllers:
+        results[name], metrics[name] = run(replace(config, controller=name))
+    return results, metrics
+
+
+def comparison_markdown(config: RunConfig, metrics: dict) -> str:
+    """A Markdown table of ``metrics`` (controller -> metrics dict)."""
+    names = list(metrics)
+    lines = [f"# {config.scenario_name}: {', '.join(names)}",
+             "",
+             f"plant {config.plant}, disturbance {config.scenario.disturbance.kind}, "
+             f"{config.scenario.t_final:g} s simulated, integrator "
+             f"{config.scenario.simulator_config.integration_scheme}",
+             "",
+             "| metric | unit | " + " | ".join(names) + " |",
+             "|---|---|" + "---|" * len(names)]
+    for key, unit in COMPARISON_METRICS:
+        cells = []
+        for name in names:
+            value = metrics[name].get(key)
+            cells.append("-" if value is None else f"{value:.4g}")
+        lines.append(f"| {key} | {unit} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

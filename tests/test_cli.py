@@ -112,3 +112,18 @@ def test_console_script_help_explains_every_option():
     for option in ("--controller", "--disturbance", "--plant", "--t-final", "--out", "--set",
                    "--config", "--force"):
         assert option in sim
+
+
+def test_compare_runs_three_controllers_and_writes_table(tmp_path):
+    out = tmp_path / "cmp"
+    rc = main(["compare", "descent-mars", "--disturbance", "d1", "--t-final", "0.15",
+               "--out", str(out)])
+    assert rc == 0
+    assert {p.name for p in out.iterdir()} == {"comparison.png", "comparison.md",
+                                               "comparison.json"}
+    data = json.loads((out / "comparison.json").read_text())
+    assert set(data["metrics"]) == {"pdtrc", "ffpid", "ofmpc"}
+    assert data["metrics"]["ofmpc"]["qp_failures"] == 0
+    assert "qp_failures" not in data["metrics"]["pdtrc"]
+    table = (out / "comparison.md").read_text()
+    assert "| force_error_max_after_Tp | N |" in table

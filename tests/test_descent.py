@@ -144,3 +144,31 @@ def test_full_plant_pam_load_mode_rings_after_release_from_a_1g_hang():
                                                                       crossings[1:4])]
     ratio = peaks[1] / peaks[0]
     assert ratio == pytest.approx(np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2)), rel=0.15)
+
+
+def test_linearized_pdtrc_loop_has_the_hand_derived_poles():
+    """Inside the boundary layer and with e = 0 the loop is linear: on the reduced plant
+    J w_dot = -(K_bl + c_r) w - d_hat_err and d_hat_dot = -(G / eps_o) e (d_ap equals the
+    true d whatever the state, so the observer decouples): poles -(K_bl + c_r)/J, -G/eps_o,
+    and 0 for the position x1."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+    params = SgoParams()
+    loop = build_descent(params, Scenario(t_final=0.5), "pdtrc", "reduced")
+    ctx = loop.create_context()
+    sim = Simulator(loop.diagram, ctx)
+    ctx.SetAccuracy(1e-8)
+    sim.AdvanceTo(0.5)  # a snapshot on the ramp, inside the layer
+    A = FirstOrderTaylorApproximation(loop.diagram, ctx).A()
+    poles = np.sort(np.linalg.eigvals(A).real)
+
+    rig, c, o = params.rig, params.descent, params.observer
+    dl = c.delta
+    K_bl = c.c_p * (c.alpha * c.lam**(1 - dl / 2) * c.eta_bl**(-dl)
+                    + c.beta * c.lam**(1 + dl / 2) * c.eta_bl**dl) + c.k / c.eta_bl
+    G = np.pi / (2 * o.delta_o * o.T_o) * (1 / o.eps_o + o.eps_o)
+    expected = np.sort([-(K_bl + rig.c_r) / rig.J, -G / o.eps_o, 0.0])
+    np.testing.assert_allclose(poles, expected, rtol=0.01, atol=1e-9)
+    assert expected[1] == pytest.approx(-815.8, abs=0.5)
+    assert expected[0] == pytest.approx(-1138.8, abs=0.5)

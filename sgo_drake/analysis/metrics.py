@@ -38,6 +38,21 @@ def time_at_limits(result, name: str, lo: float, hi: float) -> float:
     return float(np.sum(dt[(command < lo) | (command > hi)]))
 
 
+def qp_metrics(result) -> dict:
+    """QP failures, slow solves and solve times of an MPC run (empty for other controllers).
+
+    The counters are cumulative signals; solve times are sampled at the log period.
+    """
+    if "qp_failures" not in result:
+        return {}
+    times = result["qp_solve_time"]
+    times = times[times > 0]
+    return {"qp_failures": int(result["qp_failures"][-1]),
+            "qp_slow_solves": int(result["qp_slow_solves"][-1]),
+            "qp_solve_time_median_s": float(np.median(times)) if times.size else float("nan"),
+            "qp_solve_time_max_s": float(np.max(times)) if times.size else float("nan")}
+
+
 def descent_metrics(result, params: SgoParams,
                     force_tolerance: float = FORCE_SETTLING_TOLERANCE) -> dict:
     """Metrics of a descent run (paper Figs. 3-7).
@@ -64,6 +79,7 @@ def descent_metrics(result, params: SgoParams,
                                              params.limits.tau_max)
     m["omega_error_sign_changes_after_Tp"] = sign_changes(result["omega_error"][after_Tp])
     m["tau_total_variation"] = float(np.sum(np.abs(np.diff(result["tau"]))))
+    m.update(qp_metrics(result))
     m["wall_time_s"] = float(result.info["wall_time_s"])
     m["realtime_factor"] = float(result.info["realtime_factor"])
     return m
