@@ -8,6 +8,7 @@ simulates and measures.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, replace
 
 from sgo_drake.params import (DisturbanceParams, Scenario, SgoParams, dump_yaml, load_yaml)
@@ -100,7 +101,10 @@ def apply_override(config: RunConfig, assignment: str) -> RunConfig:
     if not sep or not key:
         raise ValueError(f"--set {assignment!r} is invalid: expected KEY=VALUE, "
                          "e.g. rig.m_l=50 or scenario.t_final=0.5")
-    return load_yaml(RunConfig, data=_nested_yaml(_full_key(key), value.strip() or "''"),
+    value = value.strip()
+    if re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value):
+        value = repr(float(value))  # YAML 1.1 reads 1e-4 (no dot) as a string
+    return load_yaml(RunConfig, data=_nested_yaml(_full_key(key), value or "''"),
                      defaults=config)
 
 

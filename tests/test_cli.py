@@ -127,3 +127,12 @@ def test_compare_runs_three_controllers_and_writes_table(tmp_path):
     assert "qp_failures" not in data["metrics"]["pdtrc"]
     table = (out / "comparison.md").read_text()
     assert "| force_error_max_after_Tp | N |" in table
+
+
+def test_set_accepts_scientific_notation_without_a_dot():
+    from sgo_drake.scenarios import resolve_run
+
+    config = resolve_run("descent-moon", overrides=["sensors.sample_period=1e-4",
+                                                    "simulator_config.accuracy=2E-7"])
+    assert config.params.sensors.sample_period == 1e-4
+    assert config.scenario.simulator_config.accuracy == 2e-7
