@@ -31,13 +31,14 @@ def _json_safe(value):
 def _cmd_simulate(args) -> int:
     from sgo_drake.analysis.simulate import SimulationError
     from sgo_drake.output import atomic_output_dir, check_output_dir
-    from sgo_drake.plotting import descent_figure, save_figure
-    from sgo_drake.scenarios import dump_run_config, resolve_run, run
+    from sgo_drake.plotting import descent_figure, landing_figure, save_figure
+    from sgo_drake.scenarios import SCENARIOS, dump_run_config, resolve_run, run
 
     try:
         config = resolve_run(args.scenario, controller=args.controller, plant=args.plant,
                              disturbance=args.disturbance, t_final=args.t_final,
-                             config_file=args.config, overrides=args.set or ())
+                             config_file=args.config, overrides=args.set or (),
+                             pam_law=args.pam_law)
         check_output_dir(args.out, args.force)
     except (ValueError, FileExistsError, OSError) as err:
         print(f"sgo-drake simulate: error: {err}", file=sys.stderr)
@@ -62,7 +63,12 @@ def _cmd_simulate(args) -> int:
         (tmp / "params.yaml").write_text(dump_run_config(config))
         title = (f"{config.scenario_name}, {config.controller}, {config.plant} plant, "
                  f"disturbance {config.scenario.disturbance.kind}")
-        save_figure(descent_figure(result, title, config.params.descent.T_p), tmp / "plot.png")
+        if SCENARIOS[config.scenario_name].phase == "descent":
+            fig = descent_figure(result, title, config.params.descent.T_p)
+        else:
+            fig = landing_figure(result, title, metrics.get("touchdown_time"),
+                                 config.params.landing.T_d)
+        save_figure(fig, tmp / "plot.png")
     _print_summary(summary, args.out)
     return 0
 
@@ -110,9 +116,14 @@ def _print_summary(summary: dict, out) -> None:
           f"{summary['t_final']:g} s simulated")
     for key in ("force_error_max", "force_error_max_after_Tp", "velocity_error_max_after_Tp",
                 "observer_error_max_after_To", "settling_time_force", "torque_saturated_s",
-                "wall_time_s", "realtime_factor"):
+                "touchdown_time", "touchdown_speed", "max_compression",
+                "landing_force_error_max", "landing_force_error_max_after_Td",
+                "landing_velocity_max_after_Td", "pressure_saturated_s",
+                "pam_left_valid_range", "stroke_exceeded", "wall_time_s", "realtime_factor"):
         if key in m and m[key] is not None:
-            print(f"  {key:32s} {m[key]:.6g}")
+            value = m[key]
+            text = str(value).lower() if isinstance(value, bool) else f"{value:.6g}"
+            print(f"  {key:32s} {text}")
     print(f"wrote {out}/signals.csv, metrics.json, params.yaml, plot.png")
 
 
@@ -139,9 +150,13 @@ def make_parser() -> argparse.ArgumentParser:
                           "band-limited force on the load (20 N peak); default none")
     sim.add_argument("--plant", choices=("reduced", "full"), default=None,
                      help="reduced: the paper's eq. 7 (rigid PAM); full: the two-DOF rig with "
-                          "PAM and landing support (default reduced)")
+                          "PAM and landing support (default: reduced for descent, full for "
+                          "landing and mission, which need it)")
     sim.add_argument("--t-final", type=float, default=None, metavar="S",
                      help="simulated time in seconds (default: the scenario's)")
+    sim.add_argument("--pam-law", choices=("pdt", "force_tracking", "constant"), default=None,
+                     help="landing PAM law with pdtrc: pdt (eq. 29, default), force_tracking "
+                          "(invert the force map for F_s), constant (u0)")
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
     sim.add_argument("--force", action="store_true",
                      help="replace --out if it exists and is not empty")

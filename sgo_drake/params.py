@@ -360,6 +360,121 @@ class OfMpcParams(_Validated):
             _fail("OfMpcParams", "horizon", self.horizon, "an integer in [1, 500]")
 
 
+# Landing-phase baselines: OF-MPC and FF-PID after touchdown (same honesty rule).
+
+#: State observers of the landing OF-MPC.
+LANDING_MPC_OBSERVERS = ("kalman", "luenberger")
+
+
+@dataclass(frozen=True)
+class LandingOfMpcParams(_Validated):
+    """Linear MPC of the landing buffering phase (the paper's OF-MPC [39] after touchdown).
+
+    Model: the full plant (paper eqs. 8-10) linearised about the landing rest point (load
+    at the static sag, PAM at ``x_p0`` and ``u0``: ``K_a``, ``K_b``, ``K_c``; support
+    ``k_l``, ``c_l``), zero-order hold at ``period``, inputs ``tau`` and ``u``, augmented
+    with a constant drum-torque and a constant load-force disturbance.
+
+    Weights by Bryson's rule: each cost term is its signal divided by the largest value
+    acceptable for it (the ``*_scale`` fields), squared::
+
+        ((F_p - F_s) / force_scale)^2 + (x1_dot^2 + x2_dot^2) / velocity_scale^2
+        + ((x1 - x2) / slack_scale)^2 + (dtau / torque_step_scale)^2
+        + (du / pressure_step_scale)^2
+
+    with ``dtau``, ``du`` the input steps per period. The sweep behind the defaults is in
+    ``LandingMpcController``'s docstring.
+    """
+
+    period: float = _p(1e-3, "s", "assumed (1 kHz, as the descent OF-MPC)", "control period h",
+                       lo=0, lo_open=True)
+    horizon: int = _p(20, "-", "assumed (as the descent OF-MPC)",
+                      "prediction and control horizon N (steps)", lo=1, hi=200)
+    force_scale: float = _p(30.0, "N", "Bryson: the spec eps_F",
+                            "acceptable force error |F_p - F_s|", lo=0, lo_open=True)
+    velocity_scale: float = _p(2.0, "m/s", "Bryson: about the touchdown speed (1.81 Moon, "
+                               "2.73 Mars)", "acceptable |x1_dot|, |x2_dot| in the impact",
+                               lo=0, lo_open=True)
+    slack_scale: float = _p(0.015, "m", "Bryson: x_p0 - valid_length_min",
+                            "acceptable PAM slack |x1 - x2| (the fit's valid range)",
+                            lo=0, lo_open=True)
+    torque_step_scale: float = _p(240.0, "N m", "Bryson: the torque range per period",
+                                  "acceptable torque step per period", lo=0, lo_open=True)
+    pressure_step_scale: float = _p(6.0, "bar", "Bryson: the pressure range per period",
+                                    "acceptable pressure step per period", lo=0, lo_open=True)
+    observer: str = _p("kalman", "-", "assumed (as the descent OF-MPC)",
+                       "steady-state Kalman filter or Luenberger",
+                       choices=LANDING_MPC_OBSERVERS)
+    position_noise_std: float = _p(1e-5, "m", "assumed (laser displacement sensor)",
+                                   "noise std of x1, x2 (Kalman)", lo=0, lo_open=True)
+    omega_noise_std: float = _p(1e-4, "rad/s", "assumed (as the descent OF-MPC)",
+                                "noise std of omega (Kalman; the adder uses at least "
+                                "sensors.omega_noise_std)", lo=0, lo_open=True)
+    force_noise_std: float = _p(0.5, "N", "assumed (load cell)",
+                                "noise std of F_p (Kalman; the adder uses at least "
+                                "sensors.force_noise_std)", lo=0, lo_open=True)
+    drum_disturbance_rate_std: float = _p(13 * math.pi, "N m/s", "d2: max |d_dot| = 13 pi",
+                                          "random-walk rate std of the drum disturbance "
+                                          "(Kalman)", lo=0, lo_open=True)
+    load_disturbance_rate_std: float = _p(2000.0, "N/s", "assumed",
+                                          "random-walk rate std of the load-force "
+                                          "disturbance (Kalman)", lo=0, lo_open=True)
+    observer_pole: float = _p(500.0, "1/s", "assumed", "estimator poles (Luenberger)", lo=0,
+                              lo_open=True)
+    solver: str = _p("clarabel", "-", "assumed (interior point)", "QP solver",
+                     choices=MPC_SOLVERS)
+
+    def _check_relations(self) -> None:
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int):
+            _fail("LandingOfMpcParams", "horizon", self.horizon, "an integer in [1, 200]")
+
+    def weights(self) -> tuple:
+        """(Q, S): output weights ``[force, x1_dot, x2_dot, slack]`` and input-step weights
+        ``[tau, u]``, normalised so the force weight is 1 (Bryson's rule)."""
+        f = self.force_scale
+        Q = ((f / f) ** 2, (f / self.velocity_scale) ** 2, (f / self.velocity_scale) ** 2,
+             (f / self.slack_scale) ** 2)
+        S = ((f / self.torque_step_scale) ** 2, (f / self.pressure_step_scale) ** 2)
+        return Q, S
+
+
+#: Gain rules of :func:`sgo_drake.systems.landing_pid_controller.landing_pid_gains`.
+LANDING_PID_RULES = ("matched_bandwidth", "manual")
+
+
+@dataclass(frozen=True)
+class LandingFfPidParams(_Validated):
+    """FF-PID of the landing phase (the paper's FF-PID [46] after touchdown).
+
+    PAM: PID on the force error ``e = F_p - F_s`` about ``u0``. Motor: feedforward
+    ``r F_p + tau_w`` plus PD on the PAM slack ``x1 - x2``. No observer.
+
+    ``rule = "matched_bandwidth"`` (see ``landing_pid_gains``): the motor PD gets the
+    impedance law's closed-loop poles (``K_p = J_L k_p / R``, ``K_d = J_L k_v / R`` from
+    ``LandingControllerParams``), and the force loop's root sits at ``bandwidth_scale``
+    times the PdTRC boundary-layer pole (about 815.8 1/s, the rule of the descent FF-PID):
+    with the ideal pressure the force map is static, so the integral term alone places
+    it (``K_i = p / K_c``) and ``K_p = K_d = 0``. ``manual`` uses the gains below.
+    """
+
+    rule: str = _p("matched_bandwidth", "-", "assumed (the PdTRC poles, as the descent FF-PID)",
+                   "gain rule", choices=LANDING_PID_RULES)
+    bandwidth_scale: float = _p(1.0, "-", "assumed", "multiplies the force-loop pole",
+                                lo=0, lo_open=True)
+    force_kp: float = _p(0.0, "bar/N", "assumed", "proportional gain on e (rule manual)", lo=0)
+    force_ki: float = _p(0.0, "bar/(N s)", "assumed", "integral gain on e (rule manual)", lo=0)
+    force_kd: float = _p(0.0, "bar s/N", "assumed", "derivative gain on e (rule manual)", lo=0)
+    motor_kp: float = _p(0.0, "N m/m", "assumed", "gain on x1 - x2 (rule manual)", lo=0)
+    motor_kd: float = _p(0.0, "N m s/m", "assumed", "gain on x1_dot - x2_dot (rule manual)",
+                         lo=0)
+    filter_time_constant: float = _p(1e-3, "s", "assumed (as sensors.derivative_time_constant)",
+                                     "load-cell filter T_f of the P and D terms (used if "
+                                     "force_kp or force_kd > 0)", lo=0, lo_open=True)
+    tracking_time_ratio: float = _p(1.0, "-", "assumed (T_t = the force loop's time constant)",
+                                    "back-calculation time T_t as a multiple of "
+                                    "1 / (K_c K_i)", lo=0, lo_open=True)
+
+
 @dataclass(frozen=True)
 class Specs(_Validated):
     """Objectives of the paper (Section 2.3, 4)."""
@@ -383,6 +498,8 @@ class SgoParams(_Validated):
     sensors: SensorParams = field(default_factory=SensorParams)
     ffpid: FfPidParams = field(default_factory=FfPidParams)
     ofmpc: OfMpcParams = field(default_factory=OfMpcParams)
+    landing_ofmpc: LandingOfMpcParams = field(default_factory=LandingOfMpcParams)
+    landing_ffpid: LandingFfPidParams = field(default_factory=LandingFfPidParams)
     specs: Specs = field(default_factory=Specs)
 
 

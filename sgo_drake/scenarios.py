@@ -18,7 +18,7 @@ from sgo_drake.params import (DisturbanceParams, Scenario, SgoParams, dump_yaml,
 class ScenarioSpec:
     """A named run: which phase it exercises and its defaults."""
 
-    phase: str  # "descent"
+    phase: str  # "descent", "landing" or "mission"
     target: str
     t_final: float
     description: str
@@ -34,7 +34,25 @@ SCENARIOS = {
         "descent", "mars", 0.73,
         "Martian descent from rest at h = 1 m (paper Section 4.1, Figs. 3, 5, 7); touchdown "
         "would be at 0.733 s"),
+    "landing-moon": ScenarioSpec(
+        "landing", "moon", 1.0,
+        "lunar landing buffering from touchdown at sqrt(2 a_r h) = 1.807 m/s (paper Section "
+        "4.2, Fig. 8); full plant"),
+    "landing-mars": ScenarioSpec(
+        "landing", "mars", 1.0,
+        "Martian landing buffering from touchdown at 2.729 m/s (paper Section 4.2, Fig. 9); "
+        "full plant"),
+    "mission-moon": ScenarioSpec(
+        "mission", "moon", 2.2,
+        "lunar drop from rest at h = 1 m: descent, touchdown found by a witness at 1.107 s, "
+        "landing; full plant"),
+    "mission-mars": ScenarioSpec(
+        "mission", "mars", 1.8,
+        "Martian drop from rest at h = 1 m: descent, touchdown at 0.733 s, landing; full plant"),
 }
+
+#: Default plant of each phase: the paper's descent runs use eq. 7, landing needs the rig.
+DEFAULT_PLANT = {"descent": "reduced", "landing": "full", "mission": "full"}
 
 
 @dataclass(frozen=True)
@@ -44,6 +62,7 @@ class RunConfig:
     scenario_name: str = "descent-moon"
     controller: str = "pdtrc"
     plant: str = "reduced"
+    pam_law: str = "pdt"  # landing PAM law of pdtrc: pdt (eq. 29), force_tracking, constant
     scenario: Scenario = field(default_factory=Scenario)
     params: SgoParams = field(default_factory=SgoParams)
 
@@ -51,15 +70,33 @@ class RunConfig:
         if self.scenario_name not in SCENARIOS:
             raise ValueError(f"scenario = {self.scenario_name!r} is invalid: allowed values "
                              f"are {', '.join(SCENARIOS)}")
-        from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS
+        from sgo_drake.diagrams.landing import PAM_LAWS
         from sgo_drake.diagrams.plant import PLANT_VARIANTS
 
-        if self.controller not in DESCENT_CONTROLLERS:
-            raise ValueError(f"controller = {self.controller!r} is invalid: allowed values are "
-                             f"{', '.join(sorted(DESCENT_CONTROLLERS))}")
-        if self.plant not in PLANT_VARIANTS:
-            raise ValueError(f"plant = {self.plant!r} is invalid: allowed values are "
-                             f"{', '.join(PLANT_VARIANTS)}")
+        phase = SCENARIOS[self.scenario_name].phase
+        allowed = controllers_for(phase)
+        if self.controller not in allowed:
+            raise ValueError(f"controller = {self.controller!r} is invalid for {phase} "
+                             f"scenarios: allowed values are {', '.join(allowed)}")
+        plants = PLANT_VARIANTS if phase == "descent" else ("full",)
+        if self.plant not in plants:
+            raise ValueError(f"plant = {self.plant!r} is invalid for {phase} scenarios: "
+                             f"allowed values are {', '.join(plants)}")
+        if self.pam_law not in PAM_LAWS:
+            raise ValueError(f"pam_law = {self.pam_law!r} is invalid: allowed values are "
+                             f"{', '.join(PAM_LAWS)}")
+
+
+def controllers_for(phase: str) -> list:
+    """Controller names valid for a phase (a mission needs both registries)."""
+    from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS
+    from sgo_drake.diagrams.landing import LANDING_CONTROLLERS
+
+    if phase == "descent":
+        return sorted(DESCENT_CONTROLLERS)
+    if phase == "landing":
+        return sorted(LANDING_CONTROLLERS)
+    return sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
 
 
 def default_run(name: str) -> RunConfig:
@@ -70,7 +107,7 @@ def default_run(name: str) -> RunConfig:
     spec = SCENARIOS[name]
     scenario = Scenario(target=spec.target, t_final=spec.t_final,
                         disturbance=DisturbanceParams(kind=spec.disturbance))
-    return RunConfig(scenario_name=name, scenario=scenario)
+    return RunConfig(scenario_name=name, plant=DEFAULT_PLANT[spec.phase], scenario=scenario)
 
 
 def _nested_yaml(dotted_key: str, value_text: str) -> str:
@@ -110,7 +147,7 @@ def apply_override(config: RunConfig, assignment: str) -> RunConfig:
 
 def resolve_run(name: str, *, controller: str | None = None, plant: str | None = None,
                 disturbance: str | None = None, t_final: float | None = None,
-                config_file=None, overrides=()) -> RunConfig:
+                config_file=None, overrides=(), pam_law: str | None = None) -> RunConfig:
     """Defaults of scenario ``name``, then ``config_file``, then options and overrides."""
     config = default_run(name)
     if config_file is not None:
@@ -121,6 +158,8 @@ def resolve_run(name: str, *, controller: str | None = None, plant: str | None =
         config = replace(config, controller=controller)
     if plant is not None:
         config = replace(config, plant=plant)
+    if pam_law is not None:
+        config = replace(config, pam_law=pam_law)
     scenario = config.scenario
     if disturbance is not None:
         scenario = replace(scenario, disturbance=replace(scenario.disturbance, kind=disturbance))
@@ -140,17 +179,34 @@ def build(config: RunConfig, log_period: float = 1e-3):
 
         return build_descent(config.params, config.scenario, config.controller, config.plant,
                              log_period=log_period)
-    raise ValueError(f"scenario phase {spec.phase!r} has no builder")
+    if spec.phase == "landing":
+        from sgo_drake.diagrams.landing import build_landing
+
+        pam_law = config.pam_law if config.controller == "pdtrc" else "pdt"
+        return build_landing(config.params, config.scenario, config.controller, config.plant,
+                             log_period=log_period, pam_law=pam_law)
+    from sgo_drake.diagrams.mission import build_mission
+
+    pam_law = config.pam_law if config.controller == "pdtrc" else "pdt"
+    return build_mission(config.params, config.scenario, config.controller, config.plant,
+                         log_period=log_period, pam_law=pam_law)
 
 
 def run(config: RunConfig, log_period: float = 1e-3):
     """Build, simulate and measure ``config``. Returns (result, metrics)."""
+    from sgo_drake.analysis.landing_metrics import landing_metrics
     from sgo_drake.analysis.metrics import descent_metrics
     from sgo_drake.analysis.simulate import simulate
 
     closed_loop = build(config, log_period)
     result = simulate(closed_loop)
-    metrics = descent_metrics(result, config.params)
+    phase = SCENARIOS[config.scenario_name].phase
+    if phase == "descent":
+        metrics = descent_metrics(result, config.params)
+    else:
+        metrics = landing_metrics(result, config.params)
+        metrics["wall_time_s"] = float(result.info["wall_time_s"])
+        metrics["realtime_factor"] = float(result.info["realtime_factor"])
     return result, metrics
 
 

@@ -136,3 +136,25 @@ def test_set_accepts_scientific_notation_without_a_dot():
                                                     "simulator_config.accuracy=2E-7"])
     assert config.params.sensors.sample_period == 1e-4
     assert config.scenario.simulator_config.accuracy == 2e-7
+
+
+@pytest.mark.parametrize("scenario", ["landing-mars", "mission-moon"])
+def test_simulate_landing_and_mission_write_the_rig_signals(tmp_path, scenario):
+    out = tmp_path / scenario
+    t_final = "0.3" if scenario.startswith("landing") else "1.3"
+    assert main(["simulate", scenario, "--t-final", t_final, "--out", str(out)]) == 0
+    with open(out / "signals.csv") as fh:
+        header = next(csv.reader(fh))
+    for col in ("x1 [m]", "x1_dot [m/s]", "x2 [m]", "x2_dot [m/s]", "u [bar]", "F_p [N]",
+                "F_s [N]", "F_g [N]", "phase [-]"):
+        assert col in header
+    metrics = json.loads((out / "metrics.json").read_text())["metrics"]
+    if scenario == "mission-moon":
+        assert metrics["touchdown_time"] == pytest.approx(1.1066, abs=1e-3)
+    assert metrics["stroke_exceeded"] is False
+
+
+def test_landing_rejects_the_reduced_plant(tmp_path, capsys):
+    rc = main(["simulate", "landing-moon", "--plant", "reduced", "--out", str(tmp_path / "x")])
+    assert rc == 2
+    assert "plant = 'reduced' is invalid for landing" in capsys.readouterr().err

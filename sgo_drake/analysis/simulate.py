@@ -73,6 +73,9 @@ def _derived_signals(signals: dict, closed_loop) -> None:
         signals["velocity_error"] = signals["x2_dot"] - signals["v_ref"]
     if "F_ref" in signals:
         signals["force_error"] = signals["F_p"] - signals["F_ref"]
+    if closed_loop.phase in ("landing", "mission"):  # the force the PAM must hold
+        rig = closed_loop.params.rig
+        signals["F_s"] = np.full_like(signals["t"], rig.M * (rig.g - closed_loop.scenario.a_r))
     if "d" in signals:
         signals["d_total"] = signals["d"] + rig.r * signals.get("d_load", 0.0)
     if "d_hat" in signals and "d_total" in signals:

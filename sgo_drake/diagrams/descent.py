@@ -44,6 +44,8 @@ class ClosedLoop:
     initial_state: PlantState
     systems: dict = field(default_factory=dict)
     phase: str = "descent"
+    #: extra ``fn(root_context)`` run by ``initialize`` (pressure holds, discrete states)
+    initializers: list = field(default_factory=list)
 
     @property
     def units(self) -> dict:
@@ -61,6 +63,8 @@ class ClosedLoop:
         if deriv is not None:
             ctx = deriv.GetMyMutableContextFromRoot(root_context)
             ctx.SetContinuousState(np.array([self.initial_state.omega]))
+        for fn in self.initializers:
+            fn(root_context)
 
     def create_context(self):
         """A default context of the diagram with the initial state set."""

@@ -1,0 +1,415 @@
+"""The landing buffering phase: the closed loop from touchdown (paper Section 3.4, 4.2).
+
+``build_landing`` wires one run that starts AT touchdown (``x1 = x2 = 0``, both moving
+down at the touchdown speed ``sqrt(2 a_r h)``, PAM at ``x_p0`` and ``u0``)::
+
+    plant --> [noise] --> measured omega, omega_dot, F_p, x1, x1_dot, x2, x2_dot
+    landing controller --> tau command --> [Saturation] --> [ZeroOrderHold] --> plant tau
+                       --> pressure command (clipped to [u_min, u_max] by the law)
+                           --> [ZeroOrderHold] --> plant pressure_command
+
+The controller is looked up by name in ``LANDING_CONTROLLERS``
+(:func:`register_landing_controller` adds one):
+
+- ``pdtrc`` (the paper's): impedance motor law (eqs. 24-26) with ``d_hat`` from the PdT
+  observer in its load-cell form, and a PAM law chosen by ``pam_law``: ``pdt`` (the PdT
+  sliding-mode law, eqs. 27-29), ``force_tracking`` (inverts f_y for ``F_p = F_s``) or
+  ``constant`` (``u0``).
+- ``ofmpc``: a linear MPC of the landing (``LandingMpcController``), parameters
+  ``params.landing_ofmpc``.
+- ``ffpid``: PID on the force error for the PAM plus PD on the PAM slack and the
+  feedforward ``r F_p`` for the motor (``LandingPidController``), parameters
+  ``params.landing_ffpid`` (``LandingFfPidParams()`` until then).
+
+Torque saturation and the zero-order hold (``sensors.sample_period > 0``) are the descent
+builder's (:func:`~sgo_drake.diagrams.descent.add_torque_path`); the pressure is clipped
+by each PAM law and held like the torque.
+
+The same adders serve :func:`sgo_drake.diagrams.mission.build_mission`, which routes
+them through a ``PhaseSupervisor``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+
+from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
+                                        add_torque_path)
+from sgo_drake.diagrams.plant import PlantHandles, PlantState, add_plant
+from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
+from sgo_drake.params import LandingFfPidParams, LandingOfMpcParams
+from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
+from sgo_drake.systems.impedance_motor_controller import ImpedanceMotorController
+from sgo_drake.systems.landing_mpc_controller import LandingMpcController
+from sgo_drake.systems.landing_pid_controller import LandingPidController
+from sgo_drake.systems.pdt_landing_pam_controller import (ForceTrackingPamController,
+                                                          PdTLandingPamController)
+from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver
+
+#: PAM laws of the ``pdtrc`` landing controller.
+PAM_LAWS = ("pdt", "force_tracking", "constant")
+
+
+# --------------------------------------------------------------------------------------
+# The registry.
+
+
+@dataclass
+class LandingControllerInputs:
+    """What a landing controller may connect to.
+
+    ``measured`` holds the sensor ports (noisy where noise is on): ``omega``,
+    ``omega_dot``, ``F_p``, ``x1``, ``x1_dot``, ``x2``, ``x2_dot``. ``params`` is the
+    controller's nominal model; ``operating_point`` the nominal PAM operating point of the
+    gravity target (``F_s``, ``u0``, ``K_a``, ``K_b``, ``K_c``). ``observer`` is an
+    already-built load-cell PdT observer to reuse (the mission shares one between the
+    phases), or None to add one. ``initial_state`` is the rig state at touchdown the
+    controller may start from (a landing-only run), or None (a mission: the controller's
+    state runs from the start of the descent).
+    """
+
+    builder: object
+    params: SgoParams
+    a_r: float
+    operating_point: OperatingPoint
+    measured: dict
+    sample_period: float = 0.0
+    pam_law: str = "pdt"
+    observer: object = None
+    initial_state: PlantState | None = None
+
+
+@dataclass
+class LandingControllerPorts:
+    """What a landing controller gives back to the builder."""
+
+    tau_command: object  # output port, N m, before saturation
+    pressure_command: object  # output port, bar, already clipped to [u_min, u_max]
+    tau_applied_inputs: list = field(default_factory=list)  # inputs fed the applied torque
+    pressure_applied_inputs: list = field(default_factory=list)  # ... the applied pressure
+    phase_inputs: list = field(default_factory=list)  # inputs fed the phase (0 or 1)
+    logged: dict = field(default_factory=dict)  # extra signals to log, name -> port
+    systems: dict = field(default_factory=dict)  # its systems, by role
+    holds_output: bool = False  # a discrete controller: the builder adds no zero-order hold
+    initializers: list = field(default_factory=list)  # fn(root_context) at initialisation
+
+
+LANDING_CONTROLLERS: dict[str, Callable[[LandingControllerInputs], LandingControllerPorts]] = {}
+
+
+def register_landing_controller(name: str):
+    """Decorator: make ``add(inputs) -> LandingControllerPorts`` selectable as ``name``."""
+
+    def decorator(fn):
+        if name in LANDING_CONTROLLERS:
+            raise ValueError(f"landing controller {name!r} is already registered")
+        LANDING_CONTROLLERS[name] = fn
+        return fn
+
+    return decorator
+
+
+def add_load_cell_observer(builder, params: SgoParams, measured: dict, sample_period: float,
+                           name: str = "pdt_observer"):
+    """The PdT observer (eq. 15) in its load-cell form, wired to the measurements.
+
+    Its ``tau_applied`` input is left for the builder (the applied torque).
+    """
+    observer = builder.AddNamedSystem(
+        name, PdTDisturbanceObserver(params.rig, params.observer, form="load_cell",
+                                     sample_period=sample_period))
+    builder.Connect(measured["omega"], observer.GetInputPort("omega"))
+    builder.Connect(measured["omega_dot"], observer.GetInputPort("omega_dot"))
+    builder.Connect(measured["F_p"], observer.GetInputPort("cable_force"))
+    return observer
+
+
+def _connect_states(builder, measured: dict, system) -> None:
+    for name in ("x1", "x1_dot", "x2", "x2_dot"):
+        builder.Connect(measured[name], system.GetInputPort(name))
+
+
+def add_pam_law(builder, params: SgoParams, op: OperatingPoint, measured: dict, pam_law: str,
+                name: str = "pam_law"):
+    """The PAM pressure law ``pam_law`` (one of :data:`PAM_LAWS`). Returns (system, logged)."""
+    if pam_law == "pdt":
+        law = builder.AddNamedSystem(name, PdTLandingPamController(
+            params.rig, params.landing, params.support, params.limits, op))
+        _connect_states(builder, measured, law)
+        logged = {"s2": law.GetOutputPort("sliding_variable"),
+                  "u_unsaturated": law.GetOutputPort("pressure_unsaturated")}
+        return law, logged
+    if pam_law == "force_tracking":
+        law = builder.AddNamedSystem(name, ForceTrackingPamController(
+            params.pam, params.limits, op.F_s))
+        _connect_states(builder, measured, law)
+        return law, {}
+    if pam_law == "constant":
+        u0 = min(max(op.u0, params.limits.u_min), params.limits.u_max)
+        return builder.AddNamedSystem(name, ConstantVectorSource([u0])), {}
+    raise ValueError(f"pam_law = {pam_law!r} is invalid: allowed values are "
+                     f"{', '.join(PAM_LAWS)}")
+
+
+@register_landing_controller("pdtrc")
+def add_landing_pdtrc(ci: LandingControllerInputs) -> LandingControllerPorts:
+    """Impedance motor law (eq. 26) with the load-cell PdT observer, and the PAM law
+    ``ci.pam_law`` (``pdt``: eq. 29)."""
+    b = ci.builder
+    p = ci.params
+    observer = ci.observer
+    tau_applied = []
+    if observer is None:
+        observer = add_load_cell_observer(b, p, ci.measured, ci.sample_period,
+                                          name="landing_observer")
+        tau_applied.append(observer.GetInputPort("tau_applied"))
+    motor = b.AddNamedSystem("impedance", ImpedanceMotorController(p.rig, p.landing))
+    _connect_states(b, ci.measured, motor)
+    b.Connect(ci.measured["F_p"], motor.GetInputPort("cable_force"))
+    b.Connect(observer.GetOutputPort("d_hat"), motor.GetInputPort("d_hat"))
+    law, logged = add_pam_law(b, p, ci.operating_point, ci.measured, ci.pam_law)
+    logged = dict(logged)
+    if ci.observer is None:
+        logged["d_hat"] = observer.GetOutputPort("d_hat")
+    return LandingControllerPorts(
+        tau_command=motor.GetOutputPort("tau"), pressure_command=law.get_output_port(0),
+        tau_applied_inputs=tau_applied, logged=logged,
+        systems={"observer": observer, "motor_controller": motor, "pam_controller": law})
+
+
+def _only_own_pam_law(name: str, pam_law: str) -> None:
+    if pam_law != "pdt":
+        raise ValueError(f"pam_law = {pam_law!r} is invalid for controller {name!r}: the "
+                         "baselines command the pressure themselves; pam_law selects the PAM "
+                         "law of 'pdtrc' only (leave it at the default 'pdt')")
+
+
+def landing_ofmpc_params(params) -> LandingOfMpcParams:
+    """The landing OF-MPC parameters of ``params``."""
+    return params.landing_ofmpc
+
+
+def landing_ffpid_params(params) -> LandingFfPidParams:
+    """The landing FF-PID parameters of ``params``."""
+    return params.landing_ffpid
+
+
+@register_landing_controller("ffpid")
+def add_landing_ffpid(ci: LandingControllerInputs) -> LandingControllerPorts:
+    """Force PID on the PAM, slack PD plus ``r F_p`` on the motor (no observer).
+
+    The builder feeds the pressure actually commanded to the rig to ``pressure_applied``
+    (anti-windup; in a mission ``u0`` before touchdown, so the switch is bumpless).
+    """
+    _only_own_pam_law("ffpid", ci.pam_law)
+    b = ci.builder
+    p = ci.params
+    controller = b.AddNamedSystem("landing_ffpid", LandingPidController(
+        p.rig, p.landing, p.descent, landing_ffpid_params(p), p.limits, ci.operating_point))
+    _connect_states(b, ci.measured, controller)
+    b.Connect(ci.measured["F_p"], controller.GetInputPort("cable_force"))
+    return LandingControllerPorts(
+        tau_command=controller.GetOutputPort("tau"),
+        pressure_command=controller.GetOutputPort("pressure_command"),
+        pressure_applied_inputs=[controller.GetInputPort("pressure_applied")],
+        logged={"u_unsaturated": controller.GetOutputPort("pressure_unsaturated")},
+        systems={"controller": controller})
+
+
+@register_landing_controller("ofmpc")
+def add_landing_ofmpc(ci: LandingControllerInputs) -> LandingControllerPorts:
+    """Landing OF-MPC: observer on x1, omega, x2, F_p and the applied torque and pressure;
+    one QP per period once the phase input is 1 (a mission's descent runs its observer
+    only). Logs ``d_hat``, ``d_load_hat`` and the QP counters."""
+    _only_own_pam_law("ofmpc", ci.pam_law)
+    b = ci.builder
+    p = ci.params
+    lim = p.limits
+    rig = p.rig
+    op = ci.operating_point
+    if ci.initial_state is not None:
+        tau0 = ci.initial_state.tau
+    else:
+        tau0 = rig.r * op.F_s + rig.drum_weight_torque
+    tau0 = min(max(tau0, lim.tau_min), lim.tau_max)
+    u0 = min(max(op.u0, lim.u_min), lim.u_max)
+    mpc = landing_ofmpc_params(p)
+    s = p.sensors  # the Kalman filter never assumes a better sensor than the rig has
+    mpc = dataclasses.replace(mpc, omega_noise_std=max(mpc.omega_noise_std, s.omega_noise_std),
+                              force_noise_std=max(mpc.force_noise_std, s.force_noise_std))
+    controller = b.AddNamedSystem("landing_ofmpc", LandingMpcController(
+        rig, p.support, mpc, lim, op, initial_torque=tau0,
+        initial_pressure=u0, gated=True,
+        pressure_time_constant=p.pam.pressure_time_constant))
+    for name in ("x1", "omega", "x2"):
+        b.Connect(ci.measured[name], controller.GetInputPort(name))
+    b.Connect(ci.measured["F_p"], controller.GetInputPort("cable_force"))
+    logged = {name: controller.GetOutputPort(name)
+              for name in ("d_hat", "d_load_hat", "qp_failures", "qp_slow_solves",
+                           "qp_solve_time")}
+    return LandingControllerPorts(
+        tau_command=controller.GetOutputPort("tau"),
+        pressure_command=controller.GetOutputPort("pressure_command"),
+        tau_applied_inputs=[controller.GetInputPort("tau_applied")],
+        pressure_applied_inputs=[controller.GetInputPort("pressure_applied")],
+        phase_inputs=[controller.GetInputPort("enable")],
+        logged=logged, systems={"controller": controller}, holds_output=True)
+
+
+# --------------------------------------------------------------------------------------
+# Shared wiring.
+
+
+def add_hold(builder, port, period: float, initial: float, name: str, systems: dict,
+             initializers: list):
+    """``port`` through a ZeroOrderHold of ``period`` starting at ``initial``; ``port`` if
+    period = 0."""
+    if period <= 0:
+        return port
+    zoh = builder.AddNamedSystem(name, ZeroOrderHold(period, 1))
+    builder.Connect(port, zoh.get_input_port())
+    systems[name] = zoh
+
+    def init(root_context, zoh=zoh, value=float(initial)):
+        zoh.SetVectorState(zoh.GetMyMutableContextFromRoot(root_context), [value])
+
+    initializers.append(init)
+    return zoh.get_output_port()
+
+
+def touchdown_speed(a_r: float, h: float) -> float:
+    """sqrt(2 a_r h) [m/s]: the speed of a load released from rest at h under a_r."""
+    return math.sqrt(2.0 * a_r * h)
+
+
+def touchdown_state(params: SgoParams, a_r: float, h: float) -> PlantState:
+    """The rig at touchdown after an ideal descent from h: ``x1 = x2 = 0``, both moving down
+    at ``sqrt(2 a_r h)``, PAM at ``x_p0`` and ``u0``; ``tau`` the impedance command there
+    (``r F_s + (c_r / R) x1_dot + tau_w``, ``d_hat = 0``)."""
+    rig = params.rig
+    op = operating_point(params, a_r)
+    v = touchdown_speed(a_r, h)
+    tau = rig.r * op.F_s + rig.c_r / rig.R * (-v) + rig.drum_weight_torque
+    return PlantState(x1=0.0, omega=-v / rig.R, x2=0.0, x2_dot=-v, u=op.u0, tau=tau)
+
+
+def log_plant_signals(signals: SignalSet, ph: PlantHandles) -> None:
+    """The rig's signals every landing and mission run logs."""
+    for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g", "u"):
+        signals.add(name, ph.outputs[name])
+    signals.add("x_p", ph.pam.GetOutputPort("length"))
+
+
+def log_measured_signals(signals: SignalSet, ph: PlantHandles, measured: dict) -> None:
+    if measured["omega"] is not ph.outputs["omega"]:
+        signals.add("omega_meas", measured["omega"])
+    if measured["omega_dot"] is not ph.outputs["omega_dot"]:
+        signals.add("omega_dot_meas", measured["omega_dot"])
+    if measured["F_p"] is not ph.outputs["F_p"]:
+        signals.add("F_meas", measured["F_p"])
+
+
+def check_full_plant(plant: str, what: str) -> None:
+    if plant != "full":
+        raise ValueError(f"plant = {plant!r} is invalid for the {what}: allowed value is "
+                         "'full' (the landing needs the PAM and the support; the reduced "
+                         "model has neither)")
+
+
+# --------------------------------------------------------------------------------------
+# The builder.
+
+
+def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
+                  plant: str = "full", nominal: SgoParams | None = None,
+                  log_period: float = 1e-3, pam_law: str = "pdt") -> ClosedLoop:
+    """The landing closed loop of the paper's Section 4.2, from touchdown.
+
+    Args:
+        params: the true rig (the plant).
+        scenario: gravity target, drop height ``h`` (sets the touchdown speed
+            ``sqrt(2 a_r h)``), disturbance, time span (``t_final`` from touchdown),
+            integrator.
+        controller: a name in ``LANDING_CONTROLLERS`` (``pdtrc``, ``ofmpc``, ``ffpid``).
+        plant: ``full`` only (the landing needs the PAM and the support).
+        nominal: the controllers' model; the true ``params`` if None.
+        log_period: sampling period of the logged signals (s).
+        pam_law: PAM law of ``pdtrc``: ``pdt`` (eq. 29), ``force_tracking`` or ``constant``
+            (``u0``); the baselines accept only the default.
+
+    Returns a :class:`ClosedLoop` (phase ``"landing"``).
+    Logged: the rig's signals (``x1`` ... ``u``, ``x_p``), ``tau``, ``tau_command``,
+    ``u_command``, ``F_ref`` (= ``F_s``), ``phase`` (1), ``d``, ``d_load`` and the
+    controller's extras (``d_hat``; ``s2``, ``u_unsaturated`` for the PdT law).
+    """
+    if controller not in LANDING_CONTROLLERS:
+        raise ValueError(f"controller = {controller!r} is invalid: allowed values are "
+                         f"{', '.join(sorted(LANDING_CONTROLLERS))}")
+    if pam_law not in PAM_LAWS:
+        raise ValueError(f"pam_law = {pam_law!r} is invalid: allowed values are "
+                         f"{', '.join(PAM_LAWS)}")
+    check_full_plant(plant, "landing")
+    nominal = params if nominal is None else nominal
+    a_r = scenario.a_r
+    op = operating_point(params, a_r)  # raises early if no PAM operating point exists
+    op_nominal = operating_point(nominal, a_r)
+    period = params.sensors.sample_period
+    builder = DiagramBuilder()
+    systems: dict = {}
+    initializers: list = []
+    ph = add_plant(builder, params, plant)
+    initial = touchdown_state(params, a_r, scenario.h)
+
+    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
+    builder.Connect(drum_d, ph.inputs["drum_disturbance"])
+    builder.Connect(load_d, ph.inputs["load_disturbance"])
+    measured = add_sensors(builder, params, ph, period, systems)
+
+    ci = LandingControllerInputs(builder=builder, params=nominal, a_r=a_r,
+                                 operating_point=op_nominal, measured=measured,
+                                 sample_period=period, pam_law=pam_law, observer=None,
+                                 initial_state=initial)
+    ports = LANDING_CONTROLLERS[controller](ci)
+    systems.update(ports.systems)
+    initializers.extend(ports.initializers)
+    hold = 0.0 if ports.holds_output else period
+    tau = add_torque_path(builder, params, ports.tau_command, hold, systems)
+    builder.Connect(tau, ph.inputs["tau"])
+    for port in ports.tau_applied_inputs:
+        builder.Connect(tau, port)
+    pressure = add_hold(builder, ports.pressure_command, hold, op.u0, "pressure_hold",
+                        systems, initializers)
+    builder.Connect(pressure, ph.inputs["pressure_command"])
+    for port in ports.pressure_applied_inputs:
+        builder.Connect(pressure, port)
+
+    phase = builder.AddNamedSystem("phase", ConstantVectorSource([1.0]))
+    for port in ports.phase_inputs:
+        builder.Connect(phase.get_output_port(), port)
+    force_ref = builder.AddNamedSystem("force_ref", ConstantVectorSource([op_nominal.F_s]))
+    signals = SignalSet()
+    log_plant_signals(signals, ph)
+    signals.add("F_ref", force_ref.get_output_port())
+    signals.add("tau", tau)
+    signals.add("tau_command", ports.tau_command)
+    signals.add("u_command", pressure)
+    signals.add("phase", phase.get_output_port())
+    signals.add("d", drum_d)
+    signals.add("d_load", load_d)
+    log_measured_signals(signals, ph, measured)
+    for name, port in ports.logged.items():
+        signals.add(name, port)
+    logger = add_signal_logger(builder, signals, log_period)
+
+    diagram = builder.Build()
+    diagram.set_name(f"landing_{scenario.target}_{controller}_{plant}")
+    return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
+                                 controller=controller, plant=ph, logger=logger,
+                                 signal_names=signals.names, initial_state=initial,
+                                 systems=systems, phase="landing", initializers=initializers)

@@ -1,0 +1,216 @@
+"""The full drop mission: descent from rest at h, touchdown, landing buffering.
+
+``build_mission`` wires the whole rig (full plant) with both phases' controllers running
+side by side and a :class:`~sgo_drake.systems.phase_supervisor.PhaseSupervisor` (witness
+mode) routing their commands::
+
+    DescentReference --> descent controller --> tau_descent --+
+                         (PAM held at u0)   --> u0         --+--> PhaseSupervisor --> tau -->
+    landing controller ----------------------> tau_landing  --+    [Saturation] --> plant
+                       ----------------------> u_landing    --+--> pressure_command --> plant
+    plant x2 --> PhaseSupervisor (witness: x2 crossing 0 downward = touchdown)
+
+Both controllers see the same measurements and the same applied torque from t = 0, so the
+landing controller's states (observer, integrators, MPC estimate) are warm at touchdown.
+With ``controller="pdtrc"`` and ``share_observer=True`` (default) one PdT observer in its
+load-cell form (model-notes section 3: valid in both phases) feeds ``d_hat`` to the
+descent PdTRC and to the impedance law; ``share_observer=False`` keeps the descent
+registry's own descent-form observer for the descent and adds a load-cell one for the
+landing.
+
+The witness needs ``context.SetAccuracy`` with an error-controlled integrator;
+:func:`sgo_drake.analysis.simulate.simulate` sets it from the scenario's simulator config.
+With the default config (RK3, accuracy 1e-6, max step 1e-3 s) the switch is isolated to
+within about 1e-8 s of the x2 = 0 crossing (measured 3e-9 s Moon, 7e-9 s Mars); no other
+config is needed. A fixed-step integrator (``use_error_control=False``) switches at the
+end of the step that crossed, up to ``max_step_size`` late.
+
+A discrete landing law (the OF-MPC, or any law with ``sensors.sample_period > 0``) acts
+at its first sample after the switch; until then the held descent-phase value applies.
+"""
+
+from __future__ import annotations
+
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
+                                            ControllerPorts)
+from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
+                                        add_torque_path)
+from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
+                                        LandingControllerInputs, add_hold,
+                                        add_load_cell_observer, check_full_plant,
+                                        log_measured_signals, log_plant_signals)
+from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
+from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
+from sgo_drake.params import Scenario, SgoParams, operating_point
+from sgo_drake.systems.descent_reference import DescentReference
+from sgo_drake.systems.pdt_descent_controller import PdTDescentController
+from sgo_drake.systems.phase_supervisor import PhaseSupervisor
+
+
+def _add_pdtrc_with_observer(ci: ControllerInputs, observer) -> ControllerPorts:
+    """The descent PdTRC (eq. 22, or 20) fed by an existing observer's ``d_hat``."""
+    b = ci.builder
+    controller = b.AddNamedSystem(
+        "pdtrc", PdTDescentController(ci.params.rig, ci.params.descent, ci.params.limits,
+                                      saturate=False))
+    b.Connect(ci.measured["omega"], controller.GetInputPort("omega"))
+    b.Connect(ci.reference["omega_ref"], controller.GetInputPort("omega_ref"))
+    b.Connect(ci.reference["omega_ref_dot"], controller.GetInputPort("omega_ref_dot"))
+    b.Connect(observer.GetOutputPort("d_hat"), controller.GetInputPort("d_hat"))
+    return ControllerPorts(tau_command=controller.GetOutputPort("tau"),
+                           systems={"observer": observer, "controller": controller})
+
+
+def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
+                  plant: str = "full", nominal: SgoParams | None = None,
+                  log_period: float = 1e-3, pam_law: str = "pdt",
+                  share_observer: bool = True) -> ClosedLoop:
+    """The drop mission: descent from rest at ``scenario.h``, touchdown, landing.
+
+    Args:
+        params: the true rig (the plant).
+        scenario: gravity target, drop height ``h``, disturbance, time span (from the
+            release), integrator (its ``accuracy`` isolates the touchdown witness).
+        controller: a name registered in both ``DESCENT_CONTROLLERS`` and
+            ``LANDING_CONTROLLERS`` (``pdtrc``, ``ofmpc``, ``ffpid``): the descent law
+            before touchdown, the landing law of the same name after.
+        plant: ``full`` only.
+        nominal: the controllers' model; the true ``params`` if None.
+        log_period: sampling period of the logged signals (s).
+        pam_law: the landing PAM law of ``pdtrc`` (``pdt``, ``force_tracking``,
+            ``constant``).
+        share_observer: ``pdtrc`` only: one load-cell PdT observer for both phases.
+
+    The run starts at the descent equilibrium (``plant.descent_equilibrium``; a 1 g hang
+    if ``scenario.start == "hang"`` where the scenario has that field). Returns a
+    :class:`ClosedLoop` with phase ``"mission"``; ``systems["supervisor"]`` is the
+    PhaseSupervisor (its ``touchdown_time(context)`` reads the switch time).
+    Logged, besides the landing run's signals: ``omega_ref``, ``tau_descent``,
+    ``tau_landing`` (the two laws' commands before routing), ``u_landing``, ``phase``
+    (0 descent, 1 landing); controller extras that both phases log get a ``_landing``
+    suffix for the landing one.
+    """
+    if controller not in DESCENT_CONTROLLERS or controller not in LANDING_CONTROLLERS:
+        both = sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
+        raise ValueError(f"controller = {controller!r} is invalid for the mission: allowed "
+                         f"values (registered for both phases) are {', '.join(both)}")
+    if pam_law not in PAM_LAWS:
+        raise ValueError(f"pam_law = {pam_law!r} is invalid: allowed values are "
+                         f"{', '.join(PAM_LAWS)}")
+    check_full_plant(plant, "mission")
+    nominal = params if nominal is None else nominal
+    a_r = scenario.a_r
+    op = operating_point(params, a_r)
+    op_nominal = operating_point(nominal, a_r)
+    period = params.sensors.sample_period
+    builder = DiagramBuilder()
+    systems: dict = {}
+    initializers: list = []
+    ph = add_plant(builder, params, plant)
+    if scenario.start == "hang":
+        initial = hang_at_1g(params, scenario.h, op.u0)
+    else:
+        initial = descent_equilibrium(params, a_r, scenario.h)
+    lim = params.limits
+    tau0 = min(max(initial.tau, lim.tau_min), lim.tau_max)
+
+    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
+    builder.Connect(drum_d, ph.inputs["drum_disturbance"])
+    builder.Connect(load_d, ph.inputs["load_disturbance"])
+    measured = add_sensors(builder, params, ph, period, systems)
+
+    # -- descent ----------------------------------------------------------------------
+    ref = builder.AddNamedSystem("reference", DescentReference(nominal.rig, a_r))
+    reference = {name: ref.GetOutputPort(name)
+                 for name in ("omega_ref", "omega_ref_dot", "force_ref")}
+    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
+                          reference=reference, sample_period=period)
+    shared = None
+    tau_applied_inputs = []
+    if controller == "pdtrc" and share_observer:
+        shared = add_load_cell_observer(builder, nominal, measured, period)
+        tau_applied_inputs.append(shared.GetInputPort("tau_applied"))
+        descent = _add_pdtrc_with_observer(ci, shared)
+    else:
+        descent = DESCENT_CONTROLLERS[controller](ci)
+    tau_applied_inputs += list(descent.tau_applied_inputs)
+    systems.update({f"descent_{role}": s for role, s in descent.systems.items()})
+    tau_descent = add_hold(builder, descent.tau_command,
+                           0.0 if descent.holds_output else period, tau0,
+                           "torque_hold_descent", systems, initializers)
+    pressure_u0 = builder.AddNamedSystem("pressure_u0", ConstantVectorSource([op.u0]))
+
+    # -- landing ----------------------------------------------------------------------
+    li = LandingControllerInputs(builder=builder, params=nominal, a_r=a_r,
+                                 operating_point=op_nominal, measured=measured,
+                                 sample_period=period, pam_law=pam_law, observer=shared,
+                                 initial_state=None)
+    landing = LANDING_CONTROLLERS[controller](li)
+    tau_applied_inputs += list(landing.tau_applied_inputs)
+    systems.update({f"landing_{role}": s for role, s in landing.systems.items()})
+    initializers.extend(landing.initializers)
+    landing_hold = 0.0 if landing.holds_output else period
+    tau_landing = add_hold(builder, landing.tau_command, landing_hold, tau0,
+                           "torque_hold_landing", systems, initializers)
+    u_landing = add_hold(builder, landing.pressure_command, landing_hold, op.u0,
+                         "pressure_hold_landing", systems, initializers)
+
+    # -- the switch -------------------------------------------------------------------
+    sup = builder.AddNamedSystem("supervisor", PhaseSupervisor(mode="witness"))
+    systems["supervisor"] = sup
+    builder.Connect(ph.outputs["x2"], sup.GetInputPort("x2"))
+    builder.Connect(tau_descent, sup.GetInputPort("tau_descent"))
+    builder.Connect(tau_landing, sup.GetInputPort("tau_landing"))
+    builder.Connect(pressure_u0.get_output_port(), sup.GetInputPort("pressure_descent"))
+    builder.Connect(u_landing, sup.GetInputPort("pressure_landing"))
+    tau_command = sup.GetOutputPort("tau")
+    tau = add_torque_path(builder, params, tau_command, 0.0, systems)  # saturation only
+    builder.Connect(tau, ph.inputs["tau"])
+    for port in tau_applied_inputs:
+        builder.Connect(tau, port)
+    builder.Connect(sup.GetOutputPort("pressure_command"), ph.inputs["pressure_command"])
+    for port in landing.pressure_applied_inputs:
+        builder.Connect(sup.GetOutputPort("pressure_command"), port)
+    for port in landing.phase_inputs:  # e.g. the OF-MPC solves its QP after touchdown only
+        builder.Connect(sup.GetOutputPort("phase"), port)
+
+    # -- logging ----------------------------------------------------------------------
+    signals = SignalSet()
+    log_plant_signals(signals, ph)
+    signals.add("omega_ref", reference["omega_ref"])
+    signals.add("F_ref", reference["force_ref"])
+    signals.add("tau", tau)
+    signals.add("tau_command", tau_command)
+    signals.add("tau_descent", tau_descent)
+    signals.add("tau_landing", tau_landing)
+    signals.add("u_command", sup.GetOutputPort("pressure_command"))
+    signals.add("u_landing", u_landing)
+    signals.add("phase", sup.GetOutputPort("phase"))
+    signals.add("d", drum_d)
+    signals.add("d_load", load_d)
+    log_measured_signals(signals, ph, measured)
+    if shared is not None:
+        signals.add("d_hat", shared.GetOutputPort("d_hat"))
+    for name, port in descent.logged.items():
+        signals.add(name, port)
+    for name, port in landing.logged.items():
+        signals.add(f"{name}_landing" if name in signals.ports else name, port)
+    logger = add_signal_logger(builder, signals, log_period)
+
+    diagram = builder.Build()
+    diagram.set_name(f"mission_{scenario.target}_{controller}_{plant}")
+    return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
+                                 controller=controller, plant=ph, logger=logger,
+                                 signal_names=signals.names, initial_state=initial,
+                                 systems=systems, phase="mission", initializers=initializers)
+
+
+def touchdown_time(closed_loop, root_context):
+    """The supervisor's switch time [s] in a mission's ``root_context`` (None before it)."""
+    sup = closed_loop.systems["supervisor"]
+    return sup.touchdown_time(sup.GetMyContextFromRoot(root_context))
+
+
