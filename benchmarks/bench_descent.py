@@ -30,11 +30,7 @@ because the machine is slow.
 from __future__ import annotations
 
 import argparse
-import datetime
-import importlib.metadata
 import math
-import os
-import platform
 import statistics
 import sys
 import time
@@ -47,6 +43,7 @@ from pydrake.systems.analysis import Simulator
 from sgo_drake.analysis.metrics import descent_metrics
 from sgo_drake.analysis.simulate import simulate
 from sgo_drake.scenarios import build, resolve_run
+from _machine import load_average, machine_lines, table  # noqa: E402
 
 SCENARIOS = ("descent-moon", "descent-mars")
 INTEGRATORS = ("radau3", "implicit_euler", "runge_kutta3")
@@ -58,60 +55,18 @@ MAX_STEP = 1e-3
 # Machine description.
 
 
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
-def nproc() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 0
 
 
-def load_average() -> str:
-    try:
-        return " / ".join(f"{v:.2f}" for v in os.getloadavg())
-    except OSError:
-        return "n/a"
 
 
-def machine_lines() -> list:
-    def version(name):
-        try:
-            return importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            return "n/a"
-
-    return [
-        f"- date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}",
-        f"- platform.processor(): {platform.processor()!r} (machine {platform.machine()}, "
-        f"{platform.platform()})",
-        f"- nproc: {nproc()}",
-        f"- CPU model (/proc/cpuinfo): {cpu_model()}",
-        f"- load average (1/5/15 min) at start: {load_average()}",
-        f"- python {platform.python_version()}, drake {version('drake')}, "
-        f"numpy {version('numpy')}, scipy {version('scipy')}",
-    ]
 
 
 # --------------------------------------------------------------------------------------
 # Helpers.
 
 
-def table(header, rows) -> str:
-    lines = ["| " + " | ".join(header) + " |",
-             "|" + "|".join("---" for _ in header) + "|"]
-    for row in rows:
-        lines.append("| " + " | ".join(str(c) for c in row) + " |")
-    return "\n".join(lines)
 
 
 def config_for(name: str, scheme: str, t_final: float | None):

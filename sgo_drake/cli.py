@@ -109,6 +109,37 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_linearize(args) -> int:
+    from sgo_drake.analysis.linear import linearize_run
+    from sgo_drake.analysis.simulate import SimulationError
+    from sgo_drake.output import atomic_output_dir, check_output_dir
+    from sgo_drake.scenarios import resolve_run
+
+    try:
+        config = resolve_run(args.scenario, controller=args.controller, plant=args.plant,
+                             disturbance="none", config_file=args.config,
+                             overrides=args.set or ())
+        check_output_dir(args.out, args.force)
+        with atomic_output_dir(args.out, args.force) as tmp:
+            analysis = linearize_run(config, tmp, break_signal=args.break_signal,
+                                     t_operating=args.at)
+    except SimulationError as err:
+        print(f"sgo-drake linearize: {err} (no output written)", file=sys.stderr)
+        return 1
+    except (ValueError, FileExistsError, OSError) as err:
+        print(f"sgo-drake linearize: error: {err}", file=sys.stderr)
+        return 2
+    m = analysis.margins
+    print(f"{config.scenario_name} | controller {config.controller} | plant {config.plant} | "
+          f"loop broken at {args.break_signal}")
+    for key in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
+                "phase_crossover_rad_s", "peak_sensitivity", "bandwidth_rad_s"):
+        value = getattr(m, key, None) if not isinstance(m, dict) else m.get(key)
+        print(f"  {key:24s} {value}")
+    print(f"wrote {args.out}/closed_loop.npz, loop.npz, margins.json, bode.png")
+    return 0
+
+
 def _print_summary(summary: dict, out) -> None:
     m = summary["metrics"]
     print(f"{summary['scenario']} | controller {summary['controller']} | plant "
@@ -190,6 +221,35 @@ def make_parser() -> argparse.ArgumentParser:
                       help="override one parameter (as for simulate; repeatable)")
     cmp_.add_argument("--config", metavar="FILE.yaml", help="a params.yaml to start from")
     cmp_.set_defaults(func=_cmd_compare)
+
+    lin = sub.add_parser(
+        "linearize", help="linearise a descent loop: matrices, loop transfer, margins, Bode",
+        description="Linearise the descent closed loop with Drake's Linearize at a snapshot "
+                    "of its trajectory (the reference ramps), with PdTRC inside its boundary "
+                    "layer. The loop is opened at --break: for tau, the exported input is "
+                    "the torque applied to the plant, which also feeds every controller's "
+                    "tau_applied input (the observer, FF-PID's anti-windup, the MPC's "
+                    "estimator); every other path stays closed. Writes closed_loop.npz, "
+                    "loop.npz (arrays A, B, C, D, state_names, input_names, output_names), "
+                    "margins.json and bode.png. Sampled controllers are refused: set "
+                    "sensors.sample_period=0 (the OF-MPC is analysed through its "
+                    "unconstrained linear law).")
+    lin.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name (descent-*)")
+    lin.add_argument("--controller", choices=_controller_names(), default=None,
+                     help="controller (default pdtrc)")
+    lin.add_argument("--plant", choices=("reduced", "full"), default=None,
+                     help="plant model (default reduced)")
+    lin.add_argument("--break", dest="break_signal", choices=("tau", "omega"), default="tau",
+                     help="signal at which the loop is opened (default tau, the motor torque)")
+    lin.add_argument("--at", type=float, default=None, metavar="S",
+                     help="snapshot time of the operating point (default 0.2 s)")
+    lin.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    lin.add_argument("--force", action="store_true",
+                     help="replace --out if it exists and is not empty")
+    lin.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override one parameter (as for simulate; repeatable)")
+    lin.add_argument("--config", metavar="FILE.yaml", help="a params.yaml to start from")
+    lin.set_defaults(func=_cmd_linearize)
     return parser
 
 

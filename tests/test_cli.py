@@ -158,3 +158,26 @@ def test_landing_rejects_the_reduced_plant(tmp_path, capsys):
     rc = main(["simulate", "landing-moon", "--plant", "reduced", "--out", str(tmp_path / "x")])
     assert rc == 2
     assert "plant = 'reduced' is invalid for landing" in capsys.readouterr().err
+
+
+def test_linearize_writes_matrices_margins_and_bode(tmp_path):
+    import numpy as np
+
+    out = tmp_path / "lin"
+    assert main(["linearize", "descent-moon", "--controller", "pdtrc", "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} == {"closed_loop.npz", "loop.npz", "margins.json",
+                                               "bode.png"}
+    margins = json.loads((out / "margins.json").read_text())
+    for key in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
+                "phase_crossover_rad_s", "peak_sensitivity", "bandwidth_rad_s"):
+        assert key in margins
+    assert margins["phase_margin_deg"] == pytest.approx(90.0, abs=0.5)  # L = K_bl/(Js + c_r)
+    loop = np.load(out / "closed_loop.npz")
+    for key in ("A", "B", "C", "D", "state_names", "input_names", "output_names"):
+        assert key in loop.files
+
+
+def test_linearize_mission_says_to_fix_the_phase(tmp_path, capsys):
+    assert main(["linearize", "mission-moon", "--out", str(tmp_path / "x")]) == 2
+    assert "phase fixed on an input" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -74,11 +74,9 @@ def add_pdt_observer(ci: ControllerInputs, form: str = "descent"):
     return observer
 
 
-@register_descent_controller("pdtrc")
-def add_pdtrc(ci: ControllerInputs) -> ControllerPorts:
-    """PdT observer (eq. 15) plus PdT robust controller (eq. 22, or eq. 20 if strict)."""
+def add_pdtrc_with_observer(ci: ControllerInputs, observer) -> ControllerPorts:
+    """The PdT robust controller (eq. 22, or eq. 20 if strict) fed by ``observer``'s d_hat."""
     b = ci.builder
-    observer = add_pdt_observer(ci)
     controller = b.AddNamedSystem(
         "pdtrc", PdTDescentController(ci.params.rig, ci.params.descent, ci.params.limits,
                                       saturate=False))
@@ -86,11 +84,18 @@ def add_pdtrc(ci: ControllerInputs) -> ControllerPorts:
     b.Connect(ci.reference["omega_ref"], controller.GetInputPort("omega_ref"))
     b.Connect(ci.reference["omega_ref_dot"], controller.GetInputPort("omega_ref_dot"))
     b.Connect(observer.GetOutputPort("d_hat"), controller.GetInputPort("d_hat"))
-    return ControllerPorts(
-        tau_command=controller.GetOutputPort("tau"),
-        tau_applied_inputs=[observer.GetInputPort("tau_applied")],
-        logged={"d_hat": observer.GetOutputPort("d_hat")},
-        systems={"observer": observer, "controller": controller})
+    return ControllerPorts(tau_command=controller.GetOutputPort("tau"),
+                           systems={"observer": observer, "controller": controller})
+
+
+@register_descent_controller("pdtrc")
+def add_pdtrc(ci: ControllerInputs) -> ControllerPorts:
+    """PdT observer (eq. 15) plus PdT robust controller (eq. 22, or eq. 20 if strict)."""
+    observer = add_pdt_observer(ci)
+    ports = add_pdtrc_with_observer(ci, observer)
+    ports.tau_applied_inputs = [observer.GetInputPort("tau_applied")]
+    ports.logged = {"d_hat": observer.GetOutputPort("d_hat")}
+    return ports
 
 
 from sgo_drake.diagrams import baseline_controllers  # noqa: E402,F401  (registers ffpid, ofmpc)

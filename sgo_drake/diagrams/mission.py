@@ -35,7 +35,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
-                                            ControllerPorts)
+                                            add_pdtrc_with_observer)
 from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
                                         add_torque_path)
 from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
@@ -46,22 +46,7 @@ from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
 from sgo_drake.params import Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
-from sgo_drake.systems.pdt_descent_controller import PdTDescentController
 from sgo_drake.systems.phase_supervisor import PhaseSupervisor
-
-
-def _add_pdtrc_with_observer(ci: ControllerInputs, observer) -> ControllerPorts:
-    """The descent PdTRC (eq. 22, or 20) fed by an existing observer's ``d_hat``."""
-    b = ci.builder
-    controller = b.AddNamedSystem(
-        "pdtrc", PdTDescentController(ci.params.rig, ci.params.descent, ci.params.limits,
-                                      saturate=False))
-    b.Connect(ci.measured["omega"], controller.GetInputPort("omega"))
-    b.Connect(ci.reference["omega_ref"], controller.GetInputPort("omega_ref"))
-    b.Connect(ci.reference["omega_ref_dot"], controller.GetInputPort("omega_ref_dot"))
-    b.Connect(observer.GetOutputPort("d_hat"), controller.GetInputPort("d_hat"))
-    return ControllerPorts(tau_command=controller.GetOutputPort("tau"),
-                           systems={"observer": observer, "controller": controller})
 
 
 def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
@@ -133,7 +118,7 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     if controller == "pdtrc" and share_observer:
         shared = add_load_cell_observer(builder, nominal, measured, period)
         tau_applied_inputs.append(shared.GetInputPort("tau_applied"))
-        descent = _add_pdtrc_with_observer(ci, shared)
+        descent = add_pdtrc_with_observer(ci, shared)
     else:
         descent = DESCENT_CONTROLLERS[controller](ci)
     tau_applied_inputs += list(descent.tau_applied_inputs)

@@ -1,6 +1,6 @@
 """Torque motor, reducer and drum (paper eqs. 7 and 8)."""
 
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams

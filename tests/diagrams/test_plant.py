@@ -3,7 +3,6 @@
 import dataclasses
 
 import numpy as np
-import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, FirstOrderTaylorApproximation
@@ -11,8 +10,7 @@ from scipy.integrate import quad
 
 from sgo_drake.diagrams.plant import (add_plant, build_plant_diagram, descent_equilibrium,
                                       hang_at_1g, set_plant_state)
-from sgo_drake.params import PamParams, RigParams, Scenario, SgoParams, SupportParams, \
-    operating_point
+from sgo_drake.params import PamParams, RigParams, Scenario, SgoParams, operating_point
 
 MOON = Scenario(target="moon").a_r
 
