@@ -23,6 +23,8 @@ class ScenarioSpec:
     t_final: float
     description: str
     disturbance: str = "none"
+    h: float = 1.0
+    overrides: tuple = ()  # KEY=VALUE assignments that make the scenario what it is
 
 
 SCENARIOS = {
@@ -50,6 +52,30 @@ SCENARIOS = {
         "mission", "mars", 1.8,
         "Martian drop from rest at h = 1 m: descent, touchdown at 0.733 s, landing; full plant"),
 }
+
+#: The physical experiment's non-idealities, assumed for the buffer test (paper Section 5A):
+#: a 30 ms valve lag, 5 kHz control, speed noise 1e-4 rad/s, load-cell noise 0.5 N.
+EXPERIMENT_NON_IDEALITIES = (
+    "pam.pressure_time_constant=0.03", "sensors.sample_period=2.0e-4",
+    "sensors.omega_noise_std=1.0e-4", "sensors.force_noise_std=0.5",
+    "sensors.acceleration_source=filtered")
+
+SCENARIOS.update({
+    "buffer-test-moon": ScenarioSpec(
+        "landing", "moon", 1.0,
+        "paper Section 5A tray test (Fig. 11a): 45 kg tray, F_s = 367.5 N, impact from "
+        "h = 1 m, with assumed experiment non-idealities (30 ms valve lag, 5 kHz control, "
+        "sensor noise)", overrides=EXPERIMENT_NON_IDEALITIES),
+    "buffer-test-mars": ScenarioSpec(
+        "landing", "mars", 1.0,
+        "paper Section 5A tray test (Fig. 11b): 45 kg tray, F_s = 273.42 N, impact from "
+        "h = 1 m, with the same assumed non-idealities", overrides=EXPERIMENT_NON_IDEALITIES),
+    "rejection-moon": ScenarioSpec(
+        "landing", "moon", 3.0,
+        "paper Section 5B (Fig. 12): constant-force hold of the load resting on the support "
+        "(set down at h = 0) under a seeded irregular force on the load, 20 N peak",
+        disturbance="irregular", h=0.0),
+})
 
 #: Default plant of each phase: the paper's descent runs use eq. 7, landing needs the rig.
 DEFAULT_PLANT = {"descent": "reduced", "landing": "full", "mission": "full"}
@@ -105,9 +131,12 @@ def default_run(name: str) -> RunConfig:
         raise ValueError(f"scenario = {name!r} is invalid: allowed values are "
                          f"{', '.join(SCENARIOS)}")
     spec = SCENARIOS[name]
-    scenario = Scenario(target=spec.target, t_final=spec.t_final,
+    scenario = Scenario(target=spec.target, t_final=spec.t_final, h=spec.h,
                         disturbance=DisturbanceParams(kind=spec.disturbance))
-    return RunConfig(scenario_name=name, plant=DEFAULT_PLANT[spec.phase], scenario=scenario)
+    config = RunConfig(scenario_name=name, plant=DEFAULT_PLANT[spec.phase], scenario=scenario)
+    for assignment in spec.overrides:
+        config = apply_override(config, assignment)
+    return config
 
 
 def _nested_yaml(dotted_key: str, value_text: str) -> str:

@@ -77,7 +77,11 @@ def _derived_signals(signals: dict, closed_loop) -> None:
         rig = closed_loop.params.rig
         signals["F_s"] = np.full_like(signals["t"], rig.M * (rig.g - closed_loop.scenario.a_r))
     if "d" in signals:
-        signals["d_total"] = signals["d"] + rig.r * signals.get("d_load", 0.0)
+        # the torque-equivalent disturbance the observer estimates: with the rigid PAM of
+        # the descent a load force acts on the drum as r d_load; the landing (load-cell)
+        # observer measures F_p, so a load force never reaches its d_ap
+        load_term = rig.r * signals.get("d_load", 0.0) if closed_loop.phase == "descent" else 0.0
+        signals["d_total"] = signals["d"] + load_term
     if "d_hat" in signals and "d_total" in signals:
         signals["observer_error"] = signals["d_hat"] - signals["d_total"]
 
