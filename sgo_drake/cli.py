@@ -140,6 +140,43 @@ def _cmd_linearize(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from sgo_drake.analysis.simulate import SimulationError
+    from sgo_drake.reproduce import reproduce
+
+    try:
+        claims = reproduce(args.out, only=args.only, jobs=args.jobs, force=args.force)
+    except SimulationError as err:
+        print(f"sgo-drake reproduce: {err} (no output written)", file=sys.stderr)
+        return 1
+    except (ValueError, FileExistsError, OSError) as err:
+        print(f"sgo-drake reproduce: error: {err}", file=sys.stderr)
+        return 2
+    held = sum(c.holds for c in claims)
+    for c in claims:
+        print(f"  [{'yes' if c.holds else 'no '}] {c.paper}: {c.claim}: {c.ours:.4g} {c.unit}")
+    print(f"{held} of {len(claims)} claims hold; wrote {args.out}/summary.md, summary.json, "
+          "the figures and runs/")
+    return 0
+
+
+def _cmd_draw(args) -> int:
+    from sgo_drake.reproduce import GraphvizMissingError, draw_diagram
+    from sgo_drake.scenarios import resolve_run
+
+    try:
+        config = resolve_run(args.scenario, controller=args.controller)
+        out = draw_diagram(config, args.out, max_depth=args.max_depth)
+    except GraphvizMissingError as err:
+        print(f"sgo-drake draw: error: {err}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError, RuntimeError) as err:
+        print(f"sgo-drake draw: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
+
+
 def _print_summary(summary: dict, out) -> None:
     m = summary["metrics"]
     print(f"{summary['scenario']} | controller {summary['controller']} | plant "
@@ -250,10 +287,43 @@ def make_parser() -> argparse.ArgumentParser:
                      help="override one parameter (as for simulate; repeatable)")
     lin.add_argument("--config", metavar="FILE.yaml", help="a params.yaml to start from")
     lin.set_defaults(func=_cmd_linearize)
+
+    rep = sub.add_parser(
+        "reproduce", help="run the paper's figure set and check its claims",
+        description="Run the paper's figures (Figs. 3-12) with the embedded defaults. Writes "
+                    "into --out one PNG per figure, summary.md and summary.json (each claim "
+                    "of the paper, our number, whether it holds) and runs/<scenario>-"
+                    "<controller>-<disturbance>/ with signals.csv and params.yaml.")
+    from sgo_drake.reproduce import FIGURES, default_jobs
+
+    rep.add_argument("--out", default="out/reproduce", metavar="DIR",
+                     help="output folder (default out/reproduce)")
+    rep.add_argument("--only", nargs="+", choices=list(FIGURES), metavar="NAME",
+                     help="figures to make: " + ", ".join(FIGURES) + " (default all)")
+    rep.add_argument("--jobs", type=int, default=default_jobs(), metavar="N",
+                     help="parallel processes (default min(2, cores))")
+    rep.add_argument("--force", action="store_true",
+                     help="replace --out if it exists and is not empty")
+    rep.set_defaults(func=_cmd_reproduce)
+
+    drw = sub.add_parser(
+        "draw", help="draw a scenario's built diagram as SVG (needs Graphviz)",
+        description="Build the scenario's closed loop and render Drake's Graphviz "
+                    "description of it with `dot -Tsvg`.")
+    drw.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name")
+    drw.add_argument("--controller", choices=_controller_names(), default=None,
+                     help="controller (default pdtrc)")
+    drw.add_argument("--max-depth", type=int, default=1, metavar="N",
+                     help="subdiagram levels to expand (default 1: the plant as one block)")
+    drw.add_argument("--out", required=True, metavar="FILE.svg", help="output SVG file")
+    drw.set_defaults(func=_cmd_draw)
     return parser
 
 
 def main(argv=None) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")  # the CLI writes files; it never opens a window
     parser = make_parser()
     args = parser.parse_args(argv)
     return args.func(args)

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; no display is assumed
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt  # the CLI selects Agg; notebooks keep their inline backend
 
 
 def descent_figure(result, title: str = "", T_p: float | None = None):

@@ -18,8 +18,11 @@ class SimulationError(RuntimeError):
     """The integrator failed or the run diverged; ``t_reached`` says how far it got."""
 
     def __init__(self, message: str, t_reached: float):
-        super().__init__(message)
+        super().__init__(message, t_reached)  # both in args: picklable across processes
         self.t_reached = t_reached
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 @dataclass
