@@ -16,23 +16,22 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 from pydrake.systems.framework import LeafSystem
 
-from sgo_drake.params import LandingOfMpcParams
-from sgo_drake.params import (ActuatorLimits, OperatingPoint, RigParams, SupportParams)
+from sgo_drake.params import (ActuatorLimits, LandingOfMpcParams, OperatingPoint, RigParams,
+                              SupportParams)
+from sgo_drake.systems.of_mpc_controller import _ESTIMATE, _SOLVERS, _STATS, STAT_NAMES
 from sgo_drake.systems.of_mpc_controller import _default_options as _osqp_options
+from sgo_drake.systems.of_mpc_controller import qp_statistics_from
 from sgo_drake.systems.pdt_landing_pam_controller import static_sag
 
-_SOLVERS = {"clarabel": ClarabelSolver, "osqp": OsqpSolver}
 
 # Layout of the discrete state.
-_ESTIMATE = 0  # group 0: x_hat (n, see STATE_NAMES), the held [tau, u], initialised (0/1)
-_STATS = 1  # group 1: the QP bookkeeping below
+# group 0 (_ESTIMATE): x_hat (n, see STATE_NAMES), the held [tau, u], initialised (0/1);
+# group 1 (_STATS): the QP bookkeeping of STAT_NAMES, shared with the descent OF-MPC
 STATE_NAMES = ("x1", "x1_dot", "x2", "x2_dot", "d", "d_load")  # deviations, see the model
 LAG_STATE_NAME = "u"  # the 7th state with a valve lag: the acting pressure (deviation)
-STAT_NAMES = ("qp_solves", "qp_failures", "qp_slow_solves", "qp_solve_time",
-              "qp_solve_time_max", "qp_bound_violation_max")
 #: Rows of the cost output o = C_cost z + D_cost v.
 COST_OUTPUTS = ("force_error", "x1_dot", "x2_dot", "slack")
 
@@ -465,11 +464,7 @@ class LandingMpcController(LeafSystem):
 
     def qp_statistics(self, context) -> dict:
         """The QP bookkeeping in ``context`` (this system's), by :data:`STAT_NAMES`."""
-        values = self._stats(context)
-        out = {name: float(v) for name, v in zip(STAT_NAMES, values)}
-        for key in ("qp_solves", "qp_failures", "qp_slow_solves"):
-            out[key] = int(round(out[key]))
-        return out
+        return qp_statistics_from(self._stats(context))
 
     def estimate(self, context) -> dict:
         """x_hat in absolute units (positions in the rig's frame) by :data:`STATE_NAMES`."""

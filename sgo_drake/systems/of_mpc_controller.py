@@ -30,6 +30,14 @@ STAT_NAMES = ("qp_solves", "qp_failures", "qp_slow_solves", "qp_solve_time",
               "qp_solve_time_max", "qp_bound_violation_max")
 
 
+def qp_statistics_from(values) -> dict:
+    """The QP bookkeeping vector (by :data:`STAT_NAMES`) as a dict; counters as ints."""
+    out = {name: float(v) for name, v in zip(STAT_NAMES, values)}
+    for name in ("qp_solves", "qp_failures", "qp_slow_solves"):
+        out[name] = int(round(out[name]))
+    return out
+
+
 # --------------------------------------------------------------------------------------
 # The model and the design (plain functions, reused by the tests and analyses).
 
@@ -319,11 +327,7 @@ class OutputFeedbackMpcController(LeafSystem):
 
     def qp_statistics(self, context) -> dict:
         """The QP bookkeeping in ``context`` (this system's), by :data:`STAT_NAMES`."""
-        values = self._stats(context)
-        out = {name: float(v) for name, v in zip(STAT_NAMES, values)}
-        for name in ("qp_solves", "qp_failures", "qp_slow_solves"):
-            out[name] = int(round(out[name]))
-        return out
+        return qp_statistics_from(self._stats(context))
 
     def set_initial_state(self, context, omega_hat: float, d_hat: float = 0.0,
                           tau: float | None = None) -> None:
