@@ -195,6 +195,20 @@ def _print_summary(summary: dict, out) -> None:
     print(f"wrote {out}/signals.csv, metrics.json, params.yaml, plot.png")
 
 
+def _add_run_options(sub_parser) -> None:
+    """--out, --force, --set and --config, shared by simulate, compare and linearize."""
+    sub_parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    sub_parser.add_argument("--force", action="store_true",
+                            help="replace --out if it exists and is not empty")
+    sub_parser.add_argument(
+        "--set", action="append", metavar="KEY=VALUE",
+        help="override one parameter, e.g. rig.m_l=50, descent.k=10, "
+             "observer.gain_form=tangent, t_final=0.5, sensors.sample_period=2e-4, "
+             "simulator_config.integration_scheme=radau3 (repeatable)")
+    sub_parser.add_argument("--config", metavar="FILE.yaml",
+                            help="a params.yaml of an earlier run (applied before --set)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sgo-drake",
@@ -225,15 +239,7 @@ def make_parser() -> argparse.ArgumentParser:
     sim.add_argument("--pam-law", choices=("pdt", "force_tracking", "constant"), default=None,
                      help="landing PAM law with pdtrc: pdt (eq. 29, default), force_tracking "
                           "(invert the force map for F_s), constant (u0)")
-    sim.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    sim.add_argument("--force", action="store_true",
-                     help="replace --out if it exists and is not empty")
-    sim.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override one parameter, e.g. rig.m_l=50, descent.k=10, "
-                          "observer.gain_form=tangent, t_final=0.5, sensors.sample_period=2e-4, "
-                          "simulator_config.integration_scheme=radau3 (repeatable)")
-    sim.add_argument("--config", metavar="FILE.yaml",
-                     help="a params.yaml of an earlier run (applied before --set)")
+    _add_run_options(sim)
     sim.set_defaults(func=_cmd_simulate)
 
     cmp_ = sub.add_parser(
@@ -251,12 +257,7 @@ def make_parser() -> argparse.ArgumentParser:
                       help="plant model (default reduced, the paper's eq. 7)")
     cmp_.add_argument("--t-final", type=float, default=None, metavar="S",
                       help="simulated time in seconds (default: the scenario's)")
-    cmp_.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    cmp_.add_argument("--force", action="store_true",
-                      help="replace --out if it exists and is not empty")
-    cmp_.add_argument("--set", action="append", metavar="KEY=VALUE",
-                      help="override one parameter (as for simulate; repeatable)")
-    cmp_.add_argument("--config", metavar="FILE.yaml", help="a params.yaml to start from")
+    _add_run_options(cmp_)
     cmp_.set_defaults(func=_cmd_compare)
 
     lin = sub.add_parser(
@@ -280,12 +281,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="signal at which the loop is opened (default tau, the motor torque)")
     lin.add_argument("--at", type=float, default=None, metavar="S",
                      help="snapshot time of the operating point (default 0.2 s)")
-    lin.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    lin.add_argument("--force", action="store_true",
-                     help="replace --out if it exists and is not empty")
-    lin.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override one parameter (as for simulate; repeatable)")
-    lin.add_argument("--config", metavar="FILE.yaml", help="a params.yaml to start from")
+    _add_run_options(lin)
     lin.set_defaults(func=_cmd_linearize)
 
     rep = sub.add_parser(
