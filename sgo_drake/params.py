@@ -54,6 +54,14 @@ def _fail(cls_name, name, value, allowed, unit=""):
         f"{cls_name}.{name} = {value!r} is invalid: allowed range is {allowed}{unit_text}")
 
 
+def check_choice(name: str, value, allowed) -> None:
+    """Raise ValueError naming ``name``, ``value`` and the allowed values if not allowed."""
+    allowed = list(allowed)
+    if value not in allowed:
+        raise ValueError(f"{name} = {value!r} is invalid: allowed values are "
+                         f"{', '.join(str(a) for a in allowed)}")
+
+
 def _validate_fields(obj) -> None:
     """Check every field against the range in its metadata."""
     cls_name = type(obj).__name__

@@ -11,7 +11,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field, replace
 
-from sgo_drake.params import (DisturbanceParams, Scenario, SgoParams, dump_yaml, load_yaml)
+from sgo_drake.params import (DisturbanceParams, Scenario, SgoParams, check_choice, dump_yaml,
+                              load_yaml)
 
 
 @dataclass(frozen=True)
@@ -108,9 +109,7 @@ class RunConfig:
         if self.plant not in plants:
             raise ValueError(f"plant = {self.plant!r} is invalid for {phase} scenarios: "
                              f"allowed values are {', '.join(plants)}")
-        if self.pam_law not in PAM_LAWS:
-            raise ValueError(f"pam_law = {self.pam_law!r} is invalid: allowed values are "
-                             f"{', '.join(PAM_LAWS)}")
+        check_choice("pam_law", self.pam_law, PAM_LAWS)
 
 
 def controllers_for(phase: str) -> list:
@@ -127,9 +126,7 @@ def controllers_for(phase: str) -> list:
 
 def default_run(name: str) -> RunConfig:
     """The named scenario's defaults."""
-    if name not in SCENARIOS:
-        raise ValueError(f"scenario = {name!r} is invalid: allowed values are "
-                         f"{', '.join(SCENARIOS)}")
+    check_choice("scenario", name, SCENARIOS)
     spec = SCENARIOS[name]
     scenario = Scenario(target=spec.target, t_final=spec.t_final, h=spec.h,
                         disturbance=DisturbanceParams(kind=spec.disturbance))

@@ -101,7 +101,7 @@ from sgo_drake.diagrams.descent import ClosedLoop, add_disturbances, add_torque_
 from sgo_drake.diagrams.plant import (PLANT_VARIANTS, add_plant, descent_equilibrium,
                                       hang_at_1g)
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
-from sgo_drake.params import SgoParams, operating_point
+from sgo_drake.params import check_choice, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.sensors import FilteredDerivative
 
@@ -693,12 +693,8 @@ def build_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
             before ``Build`` (``ports``: signal name -> output port), to add analysis
             systems (e.g. the sine sweep's Fourier projector).
     """
-    if controller not in DESCENT_CONTROLLERS:
-        raise ValueError(f"controller = {controller!r} is invalid: allowed values are "
-                         f"{', '.join(sorted(DESCENT_CONTROLLERS))}")
-    if plant not in PLANT_VARIANTS:
-        raise ValueError(f"plant = {plant!r} is invalid: allowed values are "
-                         f"{', '.join(PLANT_VARIANTS)}")
+    check_choice("controller", controller, sorted(DESCENT_CONTROLLERS))
+    check_choice("plant", plant, PLANT_VARIANTS)
     if break_signal is not None and break_signal not in BREAK_SIGNALS:
         raise ValueError(f"break_signal = {break_signal!r} is invalid: allowed values are "
                          f"None, {', '.join(BREAK_SIGNALS)}")
@@ -1086,9 +1082,7 @@ def loop_transfer_model(closed_loop, context=None, break_signal: str = "tau", *,
     Input ``break_signal`` (the plant-side value), output ``L``: minus the returned
     signal, so that ``C (sI - A)^-1 B + D = L`` and the loop closes as ``1 + L = 0``.
     """
-    if break_signal not in BREAK_SIGNALS:
-        raise ValueError(f"break_signal = {break_signal!r} is invalid: allowed values are "
-                         f"{', '.join(BREAK_SIGNALS)}")
+    check_choice("break_signal", break_signal, BREAK_SIGNALS)
     if closed_loop.controller == "ofmpc" and break_signal != "tau":
         raise LinearizationError("the OF-MPC's discrete model is broken at 'tau' only")
     model = linearize_closed_loop(closed_loop, context, inputs=[break_signal],

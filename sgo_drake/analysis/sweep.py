@@ -34,7 +34,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import Sine
 
 from sgo_drake.analysis.linear import INJECTIONS, build_analysis_loop
-from sgo_drake.params import DisturbanceParams
+from sgo_drake.params import check_choice, DisturbanceParams
 
 
 def _basis(t, w, t_mid):
@@ -135,9 +135,7 @@ def sine_sweep(params, scenario, controller: str = "pdtrc", plant: str = "reduce
         max_step, integration_scheme: fixed-step integration (no error control: the small
             response must not be lost in a tolerance meant for the large states).
     """
-    if drive not in INJECTIONS:
-        raise ValueError(f"drive = {drive!r} is invalid: allowed values are "
-                         f"{', '.join(INJECTIONS)}")
+    check_choice("drive", drive, INJECTIONS)
     if not (isinstance(periods, int) and periods >= 1):
         raise ValueError(f"periods = {periods!r} is invalid: allowed values are integers >= 1")
     if not amplitude > 0:

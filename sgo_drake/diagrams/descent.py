@@ -24,7 +24,7 @@ from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS, ControllerInputs
 from sgo_drake.diagrams.plant import (PlantHandles, PlantState, add_plant,
                                       descent_equilibrium, hang_at_1g, set_plant_state)
 from sgo_drake.diagrams.signals import SIGNAL_UNITS, SignalSet, add_signal_logger
-from sgo_drake.params import Scenario, SgoParams, operating_point
+from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.disturbances import DrumTorqueDisturbance, IrregularForceDisturbance
 from sgo_drake.systems.sensors import FilteredDerivative
@@ -151,9 +151,7 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         nominal: the controllers' model; the true ``params`` if None.
         log_period: sampling period of the logged signals (s).
     """
-    if controller not in DESCENT_CONTROLLERS:
-        raise ValueError(f"controller = {controller!r} is invalid: allowed values are "
-                         f"{', '.join(sorted(DESCENT_CONTROLLERS))}")
+    check_choice("controller", controller, sorted(DESCENT_CONTROLLERS))
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r
     op = operating_point(params, a_r)  # raises early if no PAM operating point exists

@@ -43,7 +43,7 @@ from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensor
                                         add_torque_path)
 from sgo_drake.diagrams.plant import PlantHandles, PlantState, add_plant
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
-from sgo_drake.params import LandingFfPidParams, LandingOfMpcParams
+from sgo_drake.params import check_choice, LandingFfPidParams, LandingOfMpcParams
 from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
 from sgo_drake.systems.impedance_motor_controller import ImpedanceMotorController
 from sgo_drake.systems.landing_mpc_controller import LandingMpcController
@@ -348,12 +348,8 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     ``u_command``, ``F_ref`` (= ``F_s``), ``phase`` (1), ``d``, ``d_load`` and the
     controller's extras (``d_hat``; ``s2``, ``u_unsaturated`` for the PdT law).
     """
-    if controller not in LANDING_CONTROLLERS:
-        raise ValueError(f"controller = {controller!r} is invalid: allowed values are "
-                         f"{', '.join(sorted(LANDING_CONTROLLERS))}")
-    if pam_law not in PAM_LAWS:
-        raise ValueError(f"pam_law = {pam_law!r} is invalid: allowed values are "
-                         f"{', '.join(PAM_LAWS)}")
+    check_choice("controller", controller, sorted(LANDING_CONTROLLERS))
+    check_choice("pam_law", pam_law, PAM_LAWS)
     check_full_plant(plant, "landing")
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r

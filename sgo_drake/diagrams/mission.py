@@ -44,7 +44,7 @@ from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
                                         log_measured_signals, log_plant_signals)
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
-from sgo_drake.params import Scenario, SgoParams, operating_point
+from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.phase_supervisor import PhaseSupervisor
 
@@ -82,9 +82,7 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         both = sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
         raise ValueError(f"controller = {controller!r} is invalid for the mission: allowed "
                          f"values (registered for both phases) are {', '.join(both)}")
-    if pam_law not in PAM_LAWS:
-        raise ValueError(f"pam_law = {pam_law!r} is invalid: allowed values are "
-                         f"{', '.join(PAM_LAWS)}")
+    check_choice("pam_law", pam_law, PAM_LAWS)
     check_full_plant(plant, "mission")
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r

@@ -28,7 +28,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.params import SgoParams
+from sgo_drake.params import check_choice, SgoParams
 from sgo_drake.systems.landing_support import LandingSupport
 from sgo_drake.systems.motor_drum import MotorDrum
 from sgo_drake.systems.pneumatic_muscle import PneumaticMuscle
@@ -52,9 +52,7 @@ class PlantHandles:
 
 def add_plant(builder: DiagramBuilder, params: SgoParams, variant: str = "full") -> PlantHandles:
     """Add the rig to ``builder``; inputs are left unconnected for the caller."""
-    if variant not in PLANT_VARIANTS:
-        raise ValueError(f"plant = {variant!r} is invalid: allowed values are "
-                         f"{', '.join(PLANT_VARIANTS)}")
+    check_choice("plant", variant, PLANT_VARIANTS)
     if variant == "reduced":
         drum = builder.AddNamedSystem("motor_drum", MotorDrum(params.rig, "reduced"))
         zero = builder.AddNamedSystem("no_support", ConstantVectorSource([0.0]))
