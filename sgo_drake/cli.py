@@ -110,32 +110,32 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_linearize(args) -> int:
-    from sgo_drake.analysis.linear import linearize_run
+    from sgo_drake.analysis.frequency import MARGIN_KEYS, write_loop_analysis
     from sgo_drake.analysis.simulate import SimulationError
     from sgo_drake.output import atomic_output_dir, check_output_dir
-    from sgo_drake.scenarios import resolve_run
+    from sgo_drake.scenarios import linearize, resolve_run
 
     try:
         config = resolve_run(args.scenario, controller=args.controller, plant=args.plant,
                              disturbance="none", config_file=args.config,
-                             overrides=args.set or ())
+                             overrides=args.set or (), pam_law=args.pam_law)
         check_output_dir(args.out, args.force)
+        analysis, info = linearize(config, break_signal=args.break_signal,
+                                   t_operating=args.at, phase=args.phase)
+        title = (f"{config.scenario_name} ({info['phase']}), {config.controller}, "
+                 f"{config.plant} plant: loop broken at {args.break_signal}")
         with atomic_output_dir(args.out, args.force) as tmp:
-            analysis = linearize_run(config, tmp, break_signal=args.break_signal,
-                                     t_operating=args.at)
+            write_loop_analysis(analysis, tmp, info, title)
     except SimulationError as err:
         print(f"sgo-drake linearize: {err} (no output written)", file=sys.stderr)
         return 1
     except (ValueError, FileExistsError, OSError) as err:
         print(f"sgo-drake linearize: error: {err}", file=sys.stderr)
         return 2
-    m = analysis.margins
-    print(f"{config.scenario_name} | controller {config.controller} | plant {config.plant} | "
-          f"loop broken at {args.break_signal}")
-    for key in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
-                "phase_crossover_rad_s", "peak_sensitivity", "bandwidth_rad_s"):
-        value = getattr(m, key, None) if not isinstance(m, dict) else m.get(key)
-        print(f"  {key:24s} {value}")
+    print(f"{config.scenario_name} ({info['phase']}) | controller {config.controller} | plant "
+          f"{config.plant} | loop broken at {args.break_signal} | {info['operating_point']}")
+    for key in MARGIN_KEYS:
+        print(f"  {key:24s} {analysis.margins[key]}")
     print(f"wrote {args.out}/closed_loop.npz, loop.npz, margins.json, bode.png")
     return 0
 
@@ -261,26 +261,37 @@ def make_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=_cmd_compare)
 
     lin = sub.add_parser(
-        "linearize", help="linearise a descent loop: matrices, loop transfer, margins, Bode",
-        description="Linearise the descent closed loop with Drake's Linearize at a snapshot "
-                    "of its trajectory (the reference ramps), with PdTRC inside its boundary "
-                    "layer. The loop is opened at --break: for tau, the exported input is "
-                    "the torque applied to the plant, which also feeds every controller's "
-                    "tau_applied input (the observer, FF-PID's anti-windup, the MPC's "
-                    "estimator); every other path stays closed. Writes closed_loop.npz, "
-                    "loop.npz (arrays A, B, C, D, state_names, input_names, output_names), "
-                    "margins.json and bode.png. Sampled controllers are refused: set "
-                    "sensors.sample_period=0 (the OF-MPC is analysed through its "
-                    "unconstrained linear law).")
-    lin.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name (descent-*)")
+        "linearize", help="linearise a closed loop: matrices, loop transfer, margins, Bode",
+        description="Linearise a closed loop with Drake's Linearize. Descent scenarios: at a "
+                    "snapshot of the trajectory (--at; the reference ramps), PdTRC inside "
+                    "its boundary layer. Landing scenarios: at the rest point at the static "
+                    "sag (trim), the PdT PAM law with a boundary layer. Mission scenarios: "
+                    "give --phase descent or landing (the supervisor's phase is fixed on an "
+                    "input). The loop is opened at --break: the exported input is the signal "
+                    "on the plant side of the cut, which also feeds the controllers' applied-"
+                    "signal inputs (tau_applied of the observer, FF-PID's anti-windup, the "
+                    "MPC's estimator; pressure_applied); every other path stays closed. "
+                    "Writes closed_loop.npz, loop.npz (arrays A, B, C, D, state_names, "
+                    "input_names, output_names), margins.json and bode.png. Sampled "
+                    "controllers are refused: set sensors.sample_period=0 (the descent "
+                    "OF-MPC is analysed through its unconstrained linear law; the landing "
+                    "OF-MPC is refused).")
+    lin.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name")
     lin.add_argument("--controller", choices=_controller_names(), default=None,
                      help="controller (default pdtrc)")
     lin.add_argument("--plant", choices=("reduced", "full"), default=None,
                      help="plant model (default reduced)")
-    lin.add_argument("--break", dest="break_signal", choices=("tau", "omega"), default="tau",
-                     help="signal at which the loop is opened (default tau, the motor torque)")
+    lin.add_argument("--break", dest="break_signal",
+                     choices=("tau", "omega", "pressure", "force"), default="tau",
+                     help="signal at which the loop is opened (default tau, the motor torque; "
+                          "descent: tau, omega; landing and mission: tau, pressure, force)")
+    lin.add_argument("--phase", choices=("descent", "landing"), default=None,
+                     help="mission scenarios: the phase to linearise, fixed on the "
+                          "supervisor's input")
+    lin.add_argument("--pam-law", choices=("pdt", "force_tracking", "constant"), default=None,
+                     help="landing PAM law of pdtrc (default pdt, eq. 29)")
     lin.add_argument("--at", type=float, default=None, metavar="S",
-                     help="snapshot time of the operating point (default 0.2 s)")
+                     help="descent snapshot time of the operating point (default 0.2 s)")
     _add_run_options(lin)
     lin.set_defaults(func=_cmd_linearize)
 

@@ -267,6 +267,8 @@ class LandingControllerParams(_Validated):
     T_d: float = _p(0.6, "s", "assumed (R-15)", "predefined convergence time", lo=0, lo_open=True)
     shifted_surface: bool = _p(True, "-", "R-14", "slide to the static sag x2_star, not 0",
                                choices=(False, True))
+    boundary_layer: float = _p(0.0, "m/s", "assumed (R-8 analogue)",
+                               "boundary layer phi of law (29) in s2; 0: the paper's law", lo=0)
 
 
 @dataclass(frozen=True)

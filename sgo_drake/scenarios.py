@@ -236,6 +236,71 @@ def run(config: RunConfig, log_period: float = 1e-3):
     return result, metrics
 
 
+#: Break signals of ``linearize``, by the phase analysed.
+LINEAR_BREAK_SIGNALS = {"descent": ("tau", "omega"), "landing": ("tau", "pressure", "force")}
+
+
+def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float | None = None,
+              phase: str | None = None, freq=None):
+    """The loop analysis of ``config`` (a ``LoopAnalysis``) and its ``info`` dict.
+
+    - a descent scenario: the descent loop linearised at a snapshot of its trajectory at
+      ``t_operating`` (default ``min(0.2 s, t_final / 2)``; the reference ramps);
+    - a landing scenario: the landing loop at its rest point at the static sag (trim);
+    - a mission scenario: its PhaseSupervisor switches at touchdown (discrete state), so
+      ``phase`` is required: ``"landing"`` (the mission diagram with its phase fixed at
+      landing, at the rest point) or ``"descent"`` (phase fixed at descent, snapshot at
+      ``t_operating``).
+
+    Raises ValueError naming the option for a bad combination, before anything runs.
+    """
+    from sgo_drake.analysis.frequency import analyse_loop
+    from sgo_drake.analysis.landing_linear import analyse_phase_loop
+    from sgo_drake.analysis.linear import DEFAULT_OPERATING_TIME, LinearizationError
+
+    kind = SCENARIOS[config.scenario_name].phase
+    if kind == "mission" and phase is None:
+        raise LinearizationError(
+            f"scenario {config.scenario_name!r} is a mission: its PhaseSupervisor switches "
+            "phase at touchdown (discrete state), which Linearize can not take; linearise one "
+            "phase with the phase fixed on an input (PhaseSupervisor(mode='input')): pass "
+            "phase 'descent' or 'landing' (--phase)")
+    if kind != "mission" and phase is not None and phase != kind:
+        raise ValueError(f"phase = {phase!r} is invalid for the {kind} scenario "
+                         f"{config.scenario_name!r}: allowed value is {kind!r} (or none)")
+    analysed = phase or kind
+    if phase is not None:
+        check_choice("phase", phase, ("descent", "landing"))
+    check_choice("break_signal", break_signal,
+                 LINEAR_BREAK_SIGNALS["descent" if kind == "descent" else "landing"])
+    if kind != "descent":
+        from sgo_drake.diagrams.landing import check_full_plant
+
+        check_full_plant(config.plant, f"{kind} analysis")
+    t_op = (min(DEFAULT_OPERATING_TIME, 0.5 * config.scenario.t_final)
+            if t_operating is None else float(t_operating))
+    info = {"scenario": config.scenario_name, "controller": config.controller,
+            "plant": config.plant, "target": config.scenario.target, "phase": analysed}
+    pam_law = config.pam_law if config.controller == "pdtrc" else "pdt"
+    if kind == "descent":
+        analysis = analyse_loop(config.params, config.scenario, config.controller,
+                                config.plant, break_signal=break_signal, t=t_op, freq=freq)
+        info["operating_point"] = f"snapshot of the descent at t = {t_op:g} s"
+    elif kind == "landing":
+        analysis = analyse_phase_loop(config.params, config.scenario, config.controller,
+                                      pam_law, break_signal=break_signal, freq=freq)
+        info["operating_point"] = "landing rest at the static sag (trim)"
+    else:
+        analysis = analyse_phase_loop(config.params, config.scenario, config.controller,
+                                      pam_law, phase=phase, diagram="mission",
+                                      t=t_op if phase == "descent" else None,
+                                      break_signal=break_signal, freq=freq)
+        info["operating_point"] = (f"snapshot of the mission's descent at t = {t_op:g} s"
+                                   if phase == "descent" else
+                                   "landing rest at the static sag (trim)")
+    return analysis, info
+
+
 def dump_run_config(config: RunConfig) -> str:
     return dump_yaml(config)
 

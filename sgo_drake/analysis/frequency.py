@@ -30,8 +30,10 @@ grid):
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import scipy.optimize
@@ -45,7 +47,7 @@ from sgo_drake.plotting import plt, save_figure  # Agg backend (files only)
 
 __all__ = ["LoopAnalysis", "analyse_loop", "bode", "bode_figure", "comparison_figure",
            "crossing_from_below", "default_frequencies", "frequency_response", "margins",
-           "pole_zero_figure", "save_figure"]
+           "pole_zero_figure", "save_figure", "write_loop_analysis"]
 
 _SQRT_HALF = 1.0 / math.sqrt(2.0)
 
@@ -174,7 +176,7 @@ def margins(freq, L) -> dict:
     absH = np.abs(H)
 
     # gain crossovers, phase margin
-    g = np.log(absH)
+    g = np.log(np.maximum(absH, 1e-300))  # |L| = 0 exactly: no crossing there
     gc = _roots(None if f is None else (lambda w: math.log(abs(f(w)))), grid, g)
     pm, w_gc = math.inf, math.nan
     for w in gc:
@@ -263,6 +265,7 @@ class LoopAnalysis:
     operating_time: float
     notes: list = field(default_factory=list)
     response_model: object = None  # closed_model, or the OF-MPC's SampledDataModel
+    disturbance: str = "d"  # the input of the d_to_* responses (the landing: d_load)
 
     @property
     def dt(self) -> float:
@@ -446,3 +449,56 @@ def pole_zero_figure(models: dict, title: str = "", input="d", output="force_err
     if title:
         ax.set_title(title, fontsize=10)
     return fig
+
+
+# --------------------------------------------------------------------------------------
+# Files.
+
+#: Keys of ``margins.json`` (the issue's contract), in order.
+MARGIN_KEYS = ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
+               "phase_crossover_rad_s", "peak_sensitivity", "bandwidth_rad_s")
+
+
+def _json_value(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def write_loop_analysis(analysis: LoopAnalysis, out_dir, info: dict, title: str = "") -> None:
+    """Write ``closed_loop.npz``, ``loop.npz``, ``margins.json`` and ``bode.png``.
+
+    Each npz holds A, B, C, D, state_names, input_names, output_names (and dt, 0 for
+    continuous time, notes, the operating point); ``loop.npz`` is the loop transfer ``L``
+    (``C (sI - A)^-1 B + D = L``). ``margins.json`` holds :data:`MARGIN_KEYS` (null where a
+    crossover does not exist: an infinite margin), ``disturbance_rejection_bandwidth_rad_s``
+    and an ``info`` block (``info`` plus the definitions and the analysis notes).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    analysis.closed_model.to_npz(out / "closed_loop.npz")
+    analysis.loop_model.to_npz(out / "loop.npz")
+    m = analysis.margins
+    doc = {k: _json_value(float(m[k])) for k in MARGIN_KEYS}
+    doc["disturbance_rejection_bandwidth_rad_s"] = _json_value(
+        float(analysis.rejection_bandwidth_rad_s))
+    b = analysis.break_signal
+    doc["info"] = dict(info, break_signal=b, dt_s=analysis.loop_model.dt,
+                       operating_time_s=analysis.operating_time, definitions={
+        "loop": f"L = -d({b}_return)/d({b}): the wire is cut at {b}; the controllers' "
+                "applied-signal inputs are fed from the plant side of the cut; S = 1/(1+L), "
+                "T = L/(1+L)",
+        "gain_margin_db": "-20 log10 |L| at the phase crossover nearest |L| = 1 "
+                          "(null: no phase crossover, infinite)",
+        "phase_margin_deg": "180 + arg L at the gain crossover with the smallest margin "
+                            "(null: no gain crossover)",
+        "peak_sensitivity": "max over the frequency range of |S| (>= 1: |S| -> 1 as "
+                            "w -> inf for a strictly proper loop)",
+        "bandwidth_rad_s": "lowest frequency where |S| crosses -3 dB (1/sqrt 2) from below "
+                           "(null: |S| never below -3 dB)",
+        "disturbance_rejection_bandwidth_rad_s":
+            f"lowest frequency where |G_cl / G_plant| of the disturbance {analysis.disturbance} "
+            "to the force error crosses -3 dB from below (G_plant: commands held)",
+    }, notes=list(analysis.loop_model.notes))
+    (out / "margins.json").write_text(json.dumps(doc, indent=2) + "\n")
+    fig = bode_figure(analysis.freq, {"L": analysis.L, "S": analysis.S, "T": analysis.T},
+                      title=title, margins=m)
+    save_figure(fig, out / "bode.png")

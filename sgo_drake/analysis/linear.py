@@ -78,11 +78,9 @@ and :func:`linearize` checks the dependence numerically on diagrams it did not b
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import weakref
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import scipy.linalg
@@ -114,7 +112,8 @@ BREAK_SIGNALS = ("tau", "omega")
 #: Where the controllers' ``tau_applied`` inputs are taken from.
 APPLIED_TORQUE_SIDES = ("plant", "controller")
 
-#: Default operating time of :func:`linearize_run` (s): after T_p and T_o, before touchdown.
+#: Default snapshot time of the descent's loop analysis (s): after T_p and T_o, before
+#: touchdown.
 DEFAULT_OPERATING_TIME = 0.2
 
 
@@ -362,7 +361,8 @@ def continuous_state_names(system) -> list:
         k = sub.num_continuous_states()
         if k == 0:
             continue
-        local = _LOCAL_STATE_NAMES.get(_class_key(leaf), ())
+        local = getattr(leaf, "state_names", None) or _LOCAL_STATE_NAMES.get(
+            _class_key(leaf), ())
         values = []
         for j in range(k):
             label = local[j] if j < len(local) else f"x[{j}]"
@@ -1104,12 +1104,14 @@ PLANT_INPUTS = ("tau", "d", "d_load")
 
 def linearize_plant(params: SgoParams, scenario, plant: str = "reduced",
                     outputs=("omega", "omega_error", "velocity_error", "force_error"), *,
-                    state=None, tau: float | None = None, t: float = 0.0) -> LinearModel:
+                    state=None, tau: float | None = None, t: float = 0.0,
+                    pressure: float | None = None) -> LinearModel:
     """The rig alone (torque held), inputs ``tau``, ``d``, ``d_load``, at a plant state.
 
     ``state``: a :class:`~sgo_drake.diagrams.plant.PlantState` or a dict subsystem path ->
     state vector (default: the descent start ``descent_equilibrium``); ``tau`` the torque
-    (default: that state's). Outputs as in :func:`build_analysis_loop` (errors against the
+    (default: that state's); ``pressure`` the held PAM pressure on the full plant (bar,
+    default ``u0``). Outputs as in :func:`build_analysis_loop` (errors against the
     descent reference at time ``t``). A first-order Taylor model (the descent is not an
     equilibrium).
     """
@@ -1122,9 +1124,9 @@ def linearize_plant(params: SgoParams, scenario, plant: str = "reduced",
     for i, name in enumerate(("tau", "drum_disturbance", "load_disturbance")):
         builder.Connect(demux.get_output_port(i), ph.inputs[name])
     if plant == "full":
-        pressure = builder.AddNamedSystem(
-            "pressure_u0", ConstantVectorSource([operating_point(params, scenario.a_r).u0]))
-        builder.Connect(pressure.get_output_port(), ph.inputs["pressure_command"])
+        u_held = operating_point(params, scenario.a_r).u0 if pressure is None else pressure
+        held = builder.AddNamedSystem("pressure_held", ConstantVectorSource([float(u_held)]))
+        builder.Connect(held.get_output_port(), ph.inputs["pressure_command"])
     ref = builder.AddNamedSystem("reference", DescentReference(params.rig, scenario.a_r))
     reference = {n: ref.GetOutputPort(n) for n in ("omega_ref", "omega_ref_dot", "force_ref")}
     ports = dict(ph.outputs)
@@ -1410,83 +1412,8 @@ def ofmpc_linear_model(params: SgoParams, scenario, plant: str = "reduced", *,
 
 
 def closed_loop_signals(controller: str):
-    """(inputs, outputs) written to ``closed_loop.npz`` by :func:`linearize_run`."""
+    """(inputs, outputs) of the descent's closed-loop model in ``closed_loop.npz``."""
     outputs = ["omega_error", "velocity_error", "force_error", "tau"]
     if controller in ("pdtrc", "ofmpc"):
         outputs.append("d_hat")
     return ["tau_in", "d", "d_load"], outputs
-
-
-def _json_value(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
-def linearize_run(config, out_dir, break_signal: str = "tau", t_operating: float | None = None,
-                  freq=None):
-    """Linearise the run ``config`` (a ``RunConfig``) and write the results to ``out_dir``.
-
-    Files: ``closed_loop.npz`` (inputs ``tau_in``, ``d``, ``d_load``; outputs
-    ``omega_error``, ``velocity_error``, ``force_error``, ``tau`` and ``d_hat`` where the
-    controller has one), ``loop.npz`` (the loop transfer L broken at ``break_signal``:
-    ``C (sI - A)^-1 B + D = L``), ``margins.json`` (``gain_margin_db``,
-    ``phase_margin_deg``, ``gain_crossover_rad_s``, ``phase_crossover_rad_s``,
-    ``peak_sensitivity``, ``bandwidth_rad_s``; null where a crossover does not exist,
-    plus ``disturbance_rejection_bandwidth_rad_s`` and an ``info`` block) and
-    ``bode.png``. Arrays in each npz: A, B, C, D, state_names, input_names, output_names
-    (and dt, 0 for continuous time, notes, the operating point). The operating point is a
-    snapshot of the trajectory at ``t_operating`` (default ``min(0.2 s, t_final / 2)``).
-    Returns the :class:`~sgo_drake.analysis.frequency.LoopAnalysis`.
-    """
-    from sgo_drake.analysis.frequency import analyse_loop, bode_figure, save_figure
-    from sgo_drake.scenarios import SCENARIOS
-
-    phase = SCENARIOS[config.scenario_name].phase
-    if phase != "descent":
-        raise LinearizationError(
-            f"linearize_run linearises the descent loops only; scenario "
-            f"{config.scenario_name!r} is a {phase} run (its phase switch and landing laws "
-            "need the phase fixed on an input: PhaseSupervisor(mode='input'))")
-    out = Path(out_dir)
-    t_op = (min(DEFAULT_OPERATING_TIME, 0.5 * config.scenario.t_final)
-            if t_operating is None else float(t_operating))
-    analysis = analyse_loop(config.params, config.scenario, config.controller, config.plant,
-                            break_signal=break_signal, t=t_op, freq=freq)
-    out.mkdir(parents=True, exist_ok=True)
-    analysis.closed_model.to_npz(out / "closed_loop.npz")
-    analysis.loop_model.to_npz(out / "loop.npz")
-    m = analysis.margins
-    doc = {k: _json_value(float(m[k])) for k in (
-        "gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
-        "phase_crossover_rad_s", "peak_sensitivity", "bandwidth_rad_s")}
-    doc["disturbance_rejection_bandwidth_rad_s"] = _json_value(
-        float(analysis.rejection_bandwidth_rad_s))
-    doc["info"] = {
-        "scenario": config.scenario_name, "controller": config.controller,
-        "plant": config.plant, "target": config.scenario.target,
-        "break_signal": break_signal, "operating_time_s": t_op,
-        "dt_s": analysis.loop_model.dt,
-        "definitions": {
-            "loop": f"L = -d({break_signal}_return)/d({break_signal}), tau_applied inputs on "
-                    "the plant side of the cut; S = 1/(1+L), T = L/(1+L)",
-            "gain_margin_db": "-20 log10 |L| at the phase crossover nearest |L| = 1 "
-                              "(null: no phase crossover, infinite)",
-            "phase_margin_deg": "180 + arg L at the gain crossover with the smallest margin "
-                                "(null: no gain crossover)",
-            "peak_sensitivity": "max over the frequency range of |S| (>= 1: |S| -> 1 as "
-                                "w -> inf for a strictly proper loop)",
-            "bandwidth_rad_s": "lowest frequency where |S| crosses -3 dB (1/sqrt 2) from below",
-            "disturbance_rejection_bandwidth_rad_s":
-                "lowest frequency where |G_cl / G_plant| of the drum disturbance to the force "
-                "error crosses -3 dB from below (G_plant: torque held)",
-        },
-        "notes": analysis.loop_model.notes,
-    }
-    (out / "margins.json").write_text(json.dumps(doc, indent=2) + "\n")
-    title = (f"{config.scenario_name}, {config.controller}, {config.plant} plant: loop broken "
-             f"at {break_signal}")
-    fig = bode_figure(analysis.freq, {"L": analysis.L, "S": analysis.S, "T": analysis.T},
-                      title=title, margins=m)
-    save_figure(fig, out / "bode.png")
-    return analysis

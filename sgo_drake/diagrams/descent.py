@@ -46,6 +46,8 @@ class ClosedLoop:
     phase: str = "descent"
     #: extra ``fn(root_context)`` run by ``initialize`` (pressure holds, discrete states)
     initializers: list = field(default_factory=list)
+    #: the analysis taps the diagram was built with (exported ``u``, ``y``), or None
+    taps: object = None
 
     @property
     def units(self) -> dict:

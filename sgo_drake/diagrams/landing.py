@@ -43,17 +43,25 @@ from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensor
                                         add_torque_path)
 from sgo_drake.diagrams.plant import PlantHandles, PlantState, add_plant
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
+from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.params import check_choice, LandingFfPidParams, LandingOfMpcParams
 from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
 from sgo_drake.systems.impedance_motor_controller import ImpedanceMotorController
 from sgo_drake.systems.landing_mpc_controller import LandingMpcController
 from sgo_drake.systems.landing_pid_controller import LandingPidController
 from sgo_drake.systems.pdt_landing_pam_controller import (ForceTrackingPamController,
-                                                          PdTLandingPamController)
+                                                          PdTLandingPamController, static_sag)
 from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver
 
 #: PAM laws of the ``pdtrc`` landing controller.
 PAM_LAWS = ("pdt", "force_tracking", "constant")
+
+#: Initial states of a landing run (``build_landing(start=...)``).
+LANDING_STARTS = ("touchdown", "rest")
+
+#: Tap points of the landing and mission builders: point -> its injection's name.
+LANDING_TAP_POINTS = {"d": "d", "d_load": "d_load", "force": "n_force", "tau": "tau_in",
+                      "pressure": "u_in"}
 
 
 # --------------------------------------------------------------------------------------
@@ -140,7 +148,8 @@ def add_pam_law(builder, params: SgoParams, op: OperatingPoint, measured: dict, 
     """The PAM pressure law ``pam_law`` (one of :data:`PAM_LAWS`). Returns (system, logged)."""
     if pam_law == "pdt":
         law = builder.AddNamedSystem(name, PdTLandingPamController(
-            params.rig, params.landing, params.support, params.limits, op))
+            params.rig, params.landing, params.support, params.limits, op,
+            boundary_layer=params.landing.boundary_layer))
         _connect_states(builder, measured, law)
         logged = {"s2": law.GetOutputPort("sliding_variable"),
                   "u_unsaturated": law.GetOutputPort("pressure_unsaturated")}
@@ -283,6 +292,29 @@ def add_hold(builder, port, period: float, initial: float, name: str, systems: d
     return zoh.get_output_port()
 
 
+def landing_rest_state(params: SgoParams, a_r: float) -> PlantState:
+    """The landing loop's rest point: the load at the static sag ``x2_star = -M a_r / k_l``
+    (the support carries ``M a_r``), ``x1 = x2`` (PAM at ``x_p0``, carrying ``F_s`` at
+    ``u0``), all at rest; ``tau = r F_s + tau_w`` holds the drum. With the shifted surface
+    (R-14) the PdT law's ``s2`` is 0 there and it commands exactly ``u0``."""
+    rig = params.rig
+    op = operating_point(params, a_r)
+    x2_star = static_sag(rig, params.support, a_r)
+    return PlantState(x1=x2_star, omega=0.0, x2=x2_star, x2_dot=0.0, u=op.u0,
+                      tau=rig.r * op.F_s + rig.drum_weight_torque)
+
+
+def add_landing_probes(taps, ph: PlantHandles, signals: SignalSet, force_ref) -> None:
+    """Offer the logged signals, ``force_error`` and ``slack`` to ``taps``; export ``y``."""
+    if taps is NO_TAPS:
+        return
+    for name, port in signals.ports.items():
+        taps.probe(name, port)
+    taps.difference("force_error", ph.outputs["F_p"], force_ref)
+    taps.difference("slack", ph.outputs["x1"], ph.outputs["x2"])
+    taps.finish(ph.outputs["x2_dot"])
+
+
 def touchdown_speed(a_r: float, h: float) -> float:
     """sqrt(2 a_r h) [m/s]: the speed of a load released from rest at h under a_r."""
     return math.sqrt(2.0 * a_r * h)
@@ -328,7 +360,8 @@ def check_full_plant(plant: str, what: str) -> None:
 
 def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
                   plant: str = "full", nominal: SgoParams | None = None,
-                  log_period: float = 1e-3, pam_law: str = "pdt") -> ClosedLoop:
+                  log_period: float = 1e-3, pam_law: str = "pdt", taps: Taps | None = None,
+                  start: str = "touchdown") -> ClosedLoop:
     """The landing closed loop of the paper's Section 4.2, from touchdown.
 
     Args:
@@ -342,6 +375,17 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         log_period: sampling period of the logged signals (s).
         pam_law: PAM law of ``pdtrc``: ``pdt`` (eq. 29), ``force_tracking`` or ``constant``
             (``u0``); the baselines accept only the default.
+        taps: analysis taps (:mod:`sgo_drake.diagrams.taps`), or None. Tap points
+            (:data:`LANDING_TAP_POINTS`): ``d`` and ``d_load`` (the disturbances),
+            ``force`` (the measured load-cell force every controller reads; injection
+            ``n_force``), ``tau`` (the torque applied to the rig and fed to the
+            ``tau_applied`` inputs; injection ``tau_in``), ``pressure`` (the pressure
+            command at the rig and the ``pressure_applied`` inputs; injection ``u_in``).
+            Probes: the rig's outputs, ``force_error`` (``F_p - F_s``), ``slack``
+            (``x1 - x2``), ``tau``, ``tau_command``, ``u_command`` and the controller's
+            logged signals.
+        start: ``touchdown`` (:func:`touchdown_state`) or ``rest`` (:func:`landing_rest_state`,
+            the static sag where the landing loop is in equilibrium).
 
     Returns a :class:`ClosedLoop` (phase ``"landing"``).
     Logged: the rig's signals (``x1`` ... ``u``, ``x_p``), ``tau``, ``tau_command``,
@@ -351,6 +395,7 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     check_choice("controller", controller, sorted(LANDING_CONTROLLERS))
     check_choice("pam_law", pam_law, PAM_LAWS)
     check_full_plant(plant, "landing")
+    check_choice("start", start, LANDING_STARTS)
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r
     op = operating_point(params, a_r)  # raises early if no PAM operating point exists
@@ -360,12 +405,19 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     systems: dict = {}
     initializers: list = []
     ph = add_plant(builder, params, plant)
-    initial = touchdown_state(params, a_r, scenario.h)
+    if start == "rest":
+        initial = landing_rest_state(params, a_r)
+    else:
+        initial = touchdown_state(params, a_r, scenario.h)
+    taps = taps or NO_TAPS
+    taps.attach(builder)
 
     drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
+    drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
     builder.Connect(drum_d, ph.inputs["drum_disturbance"])
     builder.Connect(load_d, ph.inputs["load_disturbance"])
     measured = add_sensors(builder, params, ph, period, systems)
+    measured["F_p"] = taps.route("force", measured["F_p"], "n_force")
 
     ci = LandingControllerInputs(builder=builder, params=nominal, a_r=a_r,
                                  operating_point=op_nominal, measured=measured,
@@ -376,11 +428,13 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     initializers.extend(ports.initializers)
     hold = 0.0 if ports.holds_output else period
     tau = add_torque_path(builder, params, ports.tau_command, hold, systems)
+    tau = taps.route("tau", tau, "tau_in")
     builder.Connect(tau, ph.inputs["tau"])
     for port in ports.tau_applied_inputs:
         builder.Connect(tau, port)
     pressure = add_hold(builder, ports.pressure_command, hold, op.u0, "pressure_hold",
                         systems, initializers)
+    pressure = taps.route("pressure", pressure, "u_in")
     builder.Connect(pressure, ph.inputs["pressure_command"])
     for port in ports.pressure_applied_inputs:
         builder.Connect(pressure, port)
@@ -402,10 +456,13 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     for name, port in ports.logged.items():
         signals.add(name, port)
     logger = add_signal_logger(builder, signals, log_period)
+    add_landing_probes(taps, ph, signals, force_ref.get_output_port())
 
     diagram = builder.Build()
-    diagram.set_name(f"landing_{scenario.target}_{controller}_{plant}")
+    diagram.set_name(f"landing_{scenario.target}_{controller}_{plant}"
+                     + ("" if taps is NO_TAPS else "_taps"))
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
-                                 controller=controller, plant=ph, logger=logger,
-                                 signal_names=signals.names, initial_state=initial,
-                                 systems=systems, phase="landing", initializers=initializers)
+                      controller=controller, plant=ph, logger=logger,
+                      signal_names=signals.names, initial_state=initial,
+                      systems=systems, phase="landing", initializers=initializers,
+                      taps=None if taps is NO_TAPS else taps)

@@ -40,19 +40,25 @@ from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensor
                                         add_torque_path)
 from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
                                         LandingControllerInputs, add_hold,
-                                        add_load_cell_observer, check_full_plant,
-                                        log_measured_signals, log_plant_signals)
+                                        add_landing_probes, add_load_cell_observer,
+                                        check_full_plant, log_measured_signals,
+                                        log_plant_signals)
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
+from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
-from sgo_drake.systems.phase_supervisor import PhaseSupervisor
+from sgo_drake.systems.phase_supervisor import DESCENT, LANDING, PhaseSupervisor
+
+#: ``build_mission(fixed_phase=...)``: phase name -> the value fixed on ``phase_command``.
+FIXED_PHASES = {"descent": DESCENT, "landing": LANDING}
 
 
 def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
                   plant: str = "full", nominal: SgoParams | None = None,
                   log_period: float = 1e-3, pam_law: str = "pdt",
-                  share_observer: bool = True) -> ClosedLoop:
+                  share_observer: bool = True, fixed_phase: str | None = None,
+                  taps: Taps | None = None) -> ClosedLoop:
     """The drop mission: descent from rest at ``scenario.h``, touchdown, landing.
 
     Args:
@@ -68,6 +74,15 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         pam_law: the landing PAM law of ``pdtrc`` (``pdt``, ``force_tracking``,
             ``constant``).
         share_observer: ``pdtrc`` only: one load-cell PdT observer for both phases.
+        fixed_phase: None (the supervisor detects touchdown: witness mode), or
+            ``"descent"`` / ``"landing"``: the supervisor in input mode, its phase on the
+            exported input port ``phase_command``, which ``create_context`` fixes at that
+            phase (0 or 1). Such a diagram is stateless in its supervisor, so it can be
+            linearised (one phase at a time) and converted to AutoDiffXd.
+        taps: analysis taps, at the points of :func:`~sgo_drake.diagrams.landing.build_landing`
+            (``d``, ``d_load``, ``force``, ``tau`` after the supervisor and the saturation,
+            ``pressure`` after the supervisor); probes as there plus ``omega_ref``,
+            ``tau_descent``, ``tau_landing``, ``u_landing``, ``phase``.
 
     The run starts at the descent equilibrium (``plant.descent_equilibrium``; a 1 g hang
     if ``scenario.start == "hang"`` where the scenario has that field). Returns a
@@ -84,6 +99,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                          f"values (registered for both phases) are {', '.join(both)}")
     check_choice("pam_law", pam_law, PAM_LAWS)
     check_full_plant(plant, "mission")
+    if fixed_phase is not None:
+        check_choice("fixed_phase", fixed_phase, tuple(FIXED_PHASES))
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r
     op = operating_point(params, a_r)
@@ -100,10 +117,15 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     lim = params.limits
     tau0 = min(max(initial.tau, lim.tau_min), lim.tau_max)
 
+    taps = taps or NO_TAPS
+    taps.attach(builder)
+
     drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
+    drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
     builder.Connect(drum_d, ph.inputs["drum_disturbance"])
     builder.Connect(load_d, ph.inputs["load_disturbance"])
     measured = add_sensors(builder, params, ph, period, systems)
+    measured["F_p"] = taps.route("force", measured["F_p"], "n_force")
 
     # -- descent ----------------------------------------------------------------------
     ref = builder.AddNamedSystem("reference", DescentReference(nominal.rig, a_r))
@@ -142,21 +164,27 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                          "pressure_hold_landing", systems, initializers)
 
     # -- the switch -------------------------------------------------------------------
-    sup = builder.AddNamedSystem("supervisor", PhaseSupervisor(mode="witness"))
+    if fixed_phase is None:
+        sup = builder.AddNamedSystem("supervisor", PhaseSupervisor(mode="witness"))
+        builder.Connect(ph.outputs["x2"], sup.GetInputPort("x2"))
+    else:
+        sup = builder.AddNamedSystem("supervisor", PhaseSupervisor(mode="input"))
+        builder.ExportInput(sup.GetInputPort("phase_command"), "phase_command")
     systems["supervisor"] = sup
-    builder.Connect(ph.outputs["x2"], sup.GetInputPort("x2"))
     builder.Connect(tau_descent, sup.GetInputPort("tau_descent"))
     builder.Connect(tau_landing, sup.GetInputPort("tau_landing"))
     builder.Connect(pressure_u0.get_output_port(), sup.GetInputPort("pressure_descent"))
     builder.Connect(u_landing, sup.GetInputPort("pressure_landing"))
     tau_command = sup.GetOutputPort("tau")
     tau = add_torque_path(builder, params, tau_command, 0.0, systems)  # saturation only
+    tau = taps.route("tau", tau, "tau_in")
     builder.Connect(tau, ph.inputs["tau"])
     for port in tau_applied_inputs:
         builder.Connect(tau, port)
-    builder.Connect(sup.GetOutputPort("pressure_command"), ph.inputs["pressure_command"])
+    pressure = taps.route("pressure", sup.GetOutputPort("pressure_command"), "u_in")
+    builder.Connect(pressure, ph.inputs["pressure_command"])
     for port in landing.pressure_applied_inputs:
-        builder.Connect(sup.GetOutputPort("pressure_command"), port)
+        builder.Connect(pressure, port)
     for port in landing.phase_inputs:  # e.g. the OF-MPC solves its QP after touchdown only
         builder.Connect(sup.GetOutputPort("phase"), port)
 
@@ -169,7 +197,7 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     signals.add("tau_command", tau_command)
     signals.add("tau_descent", tau_descent)
     signals.add("tau_landing", tau_landing)
-    signals.add("u_command", sup.GetOutputPort("pressure_command"))
+    signals.add("u_command", pressure)
     signals.add("u_landing", u_landing)
     signals.add("phase", sup.GetOutputPort("phase"))
     signals.add("d", drum_d)
@@ -182,13 +210,25 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     for name, port in landing.logged.items():
         signals.add(f"{name}_landing" if name in signals.ports else name, port)
     logger = add_signal_logger(builder, signals, log_period)
+    if taps is not NO_TAPS:  # the descent-phase errors, as build_analysis_loop names them
+        taps.difference("omega_error", ph.outputs["omega"], reference["omega_ref"])
+        taps.difference("velocity_error", ph.outputs["x2_dot"], reference["omega_ref"],
+                        params.rig.R)
+    add_landing_probes(taps, ph, signals, reference["force_ref"])
 
     diagram = builder.Build()
-    diagram.set_name(f"mission_{scenario.target}_{controller}_{plant}")
+    diagram.set_name(f"mission_{scenario.target}_{controller}_{plant}"
+                     + ("" if fixed_phase is None else f"_{fixed_phase}_fixed")
+                     + ("" if taps is NO_TAPS else "_taps"))
+    if fixed_phase is not None:
+        phase_port = diagram.GetInputPort("phase_command")
+        initializers.append(lambda root, value=float(FIXED_PHASES[fixed_phase]):
+                            phase_port.FixValue(root, [value]))
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
-                                 controller=controller, plant=ph, logger=logger,
-                                 signal_names=signals.names, initial_state=initial,
-                                 systems=systems, phase="mission", initializers=initializers)
+                      controller=controller, plant=ph, logger=logger,
+                      signal_names=signals.names, initial_state=initial,
+                      systems=systems, phase="mission", initializers=initializers,
+                      taps=None if taps is NO_TAPS else taps)
 
 
 def touchdown_time(closed_loop, root_context):

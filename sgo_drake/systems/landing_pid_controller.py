@@ -161,6 +161,10 @@ def LandingPidController_(T):
             self._iz = (int(self.has_integral) + 1) if self.has_derivative else None
             self.num_states = int(self.has_integral) + int(self.has_filter) + \
                 int(self.has_derivative)
+            #: names of the continuous states, in order (read by the linear analysis)
+            self.state_names = tuple(n for n, on in (("q", self.has_integral),
+                                                      ("e_f", self.has_filter),
+                                                      ("z", self.has_derivative)) if on)
 
             self.x1_port = self.DeclareVectorInputPort("x1", 1)
             self.x1_dot_port = self.DeclareVectorInputPort("x1_dot", 1)

@@ -22,18 +22,19 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.analysis.frequency import margins
+from sgo_drake.analysis.frequency import margins, write_loop_analysis
 from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, LinearModel,
                                        NoEquilibriumError, NotAnEquilibriumError,
                                        build_analysis_loop, close_loop,
                                        continuous_state_names, linearize,
-                                       linearize_closed_loop, linearize_run,
+                                       linearize_closed_loop,
                                        loop_transfer_model, ofmpc_linear_model, snapshot,
                                        trim)
 from sgo_drake.diagrams.descent import build_descent
 from sgo_drake.diagrams.plant import build_plant_diagram, set_plant_state, hang_at_1g
 from sgo_drake.params import Scenario, SgoParams
 from sgo_drake.scenarios import default_run
+from sgo_drake.scenarios import linearize as linearize_config
 from sgo_drake.systems.motor_drum import MotorDrum
 from sgo_drake.systems.of_mpc_controller import (OutputFeedbackMpcController,
                                                  discretise_reduced_model)
@@ -297,7 +298,8 @@ def test_linearize_run_writes_models_margins_and_bode(tmp_path, controller):
     import json
 
     config = dataclasses.replace(default_run("descent-moon"), controller=controller)
-    linearize_run(config, tmp_path)
+    analysis, info = linearize_config(config)
+    write_loop_analysis(analysis, tmp_path, info)
     assert {p.name for p in tmp_path.iterdir()} >= {"closed_loop.npz", "loop.npz",
                                                     "margins.json", "bode.png"}
     doc = json.loads((tmp_path / "margins.json").read_text())

@@ -1,0 +1,138 @@
+"""Analysis taps: where a builder lets linear analysis inject, cut and read signals.
+
+Drake linearises a diagram between one *exported* input port and one exported output
+port, and a built diagram can not be rewired. So a builder that accepts ``taps=`` calls
+:meth:`Taps.route` at each of its documented tap points while it wires the loop, and
+:meth:`Taps.probe` for each signal it offers; :meth:`Taps.finish` then exports
+
+- input ``u``: the requested injections, in order (each added to the signal at its tap
+  point), and the cut signal if the loop is broken there;
+- output ``y``: the requested signals, in order, plus a last *guard* element (a signal that
+  surely depends on the state: Drake 1.51's ``Linearize`` segfaults on an exported output
+  with no dependence on state or input). Readers drop the guard.
+
+Without taps (``taps=None``) the builders wire exactly as before: a tap point is a plain
+wire. Breaking at a point (``break_signal``) cuts the wire there: everything downstream
+takes the exported input ``<point>``, and ``<point>_return`` (a probe) is the upstream
+value, so the loop transfer is ``L = -d <point>_return / d <point>``.
+"""
+
+from __future__ import annotations
+
+from pydrake.systems.primitives import Adder, Demultiplexer, Gain, Multiplexer
+
+
+class Taps:
+    """Injection, break and probe points requested by an analysis (see the module doc).
+
+    Args:
+        inputs: injection names (and the break point, if any) exported as the elements
+            of input ``u``, in order.
+        outputs: probe names exported as the elements of output ``y``, in order.
+        break_signal: a tap point to cut, or None (the loop stays closed).
+    """
+
+    def __init__(self, inputs=(), outputs=(), break_signal: str | None = None):
+        self.inputs = list(inputs)
+        self.outputs = list(outputs)
+        self.break_signal = break_signal
+        if len(set(self.inputs)) != len(self.inputs):
+            raise ValueError(f"taps inputs {self.inputs} name an injection twice")
+        if break_signal is not None and break_signal not in self.inputs:
+            self.inputs.append(break_signal)
+        self.ports: dict = {}
+        self.offered: list = []  # injection names the builder offered, in order
+        self.points: list = []  # break points the builder offered
+        self._builder = None
+        self._demux = None
+
+    # -- while the builder wires ------------------------------------------------------
+
+    def attach(self, builder) -> None:
+        """Called once by the builder before the first :meth:`route`."""
+        self._builder = builder
+        if self.inputs:
+            self._demux = builder.AddNamedSystem("taps_input_demux",
+                                                 Demultiplexer(len(self.inputs), 1))
+            builder.ExportInput(self._demux.get_input_port(), "u")
+
+    def _source(self, name):
+        return self._demux.get_output_port(self.inputs.index(name))
+
+    def route(self, point: str, port, injection: str | None = None):
+        """The signal downstream of tap ``point``, given its upstream ``port``.
+
+        Cut at the break point (downstream takes input ``point``; ``point_return`` is
+        ``port``); ``port + input injection`` if ``injection`` is requested; else ``port``.
+        """
+        injection = injection or point
+        self.points.append(point)
+        self.offered.append(injection)
+        if point == self.break_signal:
+            self.ports[f"{point}_return"] = port
+            return self._source(point)
+        if injection in self.inputs:
+            adder = self._builder.AddNamedSystem(f"taps_{injection}", Adder(2, 1))
+            self._builder.Connect(port, adder.get_input_port(0))
+            self._builder.Connect(self._source(injection), adder.get_input_port(1))
+            return adder.get_output_port()
+        return port
+
+    def probe(self, name: str, port) -> None:
+        """Offer signal ``name`` as an output (the first port offered under a name wins)."""
+        self.ports.setdefault(name, port)
+
+    def difference(self, name: str, a, b, gain_b: float = 1.0):
+        """Probe ``name = a - gain_b b`` (adds an Adder; only analysis diagrams get it)."""
+        neg = self._builder.AddNamedSystem(f"taps_{name}_minus", Gain(-float(gain_b), 1))
+        self._builder.Connect(b, neg.get_input_port())
+        adder = self._builder.AddNamedSystem(f"taps_{name}", Adder(2, 1))
+        self._builder.Connect(a, adder.get_input_port(0))
+        self._builder.Connect(neg.get_output_port(), adder.get_input_port(1))
+        self.probe(name, adder.get_output_port())
+        return adder.get_output_port()
+
+    def finish(self, guard) -> None:
+        """Check the requested names and export ``y`` (called by the builder, before
+        ``Build``). ``guard``: an output port that depends on the state."""
+        allowed_inputs = set(self.offered) | set(self.points)
+        unknown = [n for n in self.inputs if n not in allowed_inputs]
+        if unknown:
+            raise ValueError(f"taps input {unknown[0]!r} is invalid: this diagram's injection "
+                             f"points are {', '.join(self.offered)}")
+        if self.break_signal is not None and self.break_signal not in self.points:
+            raise ValueError(f"break_signal = {self.break_signal!r} is invalid: this diagram's "
+                             f"break points are {', '.join(self.points)}")
+        for name in self.outputs:
+            if name not in self.ports:
+                raise ValueError(f"taps output {name!r} is invalid: allowed outputs are "
+                                 f"{', '.join(sorted(self.ports))}")
+        if self.outputs:
+            mux = self._builder.AddNamedSystem("taps_output_mux",
+                                               Multiplexer([1] * (len(self.outputs) + 1)))
+            for i, name in enumerate(self.outputs):
+                self._builder.Connect(self.ports[name], mux.get_input_port(i))
+            self._builder.Connect(guard, mux.get_input_port(len(self.outputs)))
+            self._builder.ExportOutput(mux.get_output_port(), "y")
+
+    @property
+    def output_names(self) -> list:
+        """Names of the elements of ``y``, guard included (last)."""
+        return self.outputs + ["guard"] if self.outputs else []
+
+
+class _NoTaps:
+    """The builders' default: every tap point is a plain wire, nothing is exported."""
+
+    def attach(self, builder) -> None:
+        pass
+
+    def route(self, point: str, port, injection: str | None = None):
+        return port
+
+    def probe(self, name: str, port) -> None:
+        pass
+
+
+#: Used by the builders when ``taps=None``.
+NO_TAPS = _NoTaps()
