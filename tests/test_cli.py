@@ -181,3 +181,32 @@ def test_linearize_mission_says_to_fix_the_phase(tmp_path, capsys):
     assert main(["linearize", "mission-moon", "--out", str(tmp_path / "x")]) == 2
     assert "phase fixed on an input" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_linearize_landing_at_its_rest_and_the_mission_with_its_phase_fixed(tmp_path):
+    from sgo_drake.analysis.linear import LinearModel
+
+    land, mission = tmp_path / "land", tmp_path / "mission"
+    assert main(["linearize", "landing-moon", "--break", "pressure", "--out", str(land)]) == 0
+    assert main(["linearize", "mission-moon", "--phase", "landing", "--break", "pressure",
+                 "--out", str(mission)]) == 0
+    a = json.loads((land / "margins.json").read_text())
+    b = json.loads((mission / "margins.json").read_text())
+    assert a["info"]["phase"] == "landing" and b["info"]["phase"] == "landing"
+    assert a["phase_margin_deg"] is None  # |L| < 1 everywhere: no gain crossover
+    assert a["gain_margin_db"] == pytest.approx(b["gain_margin_db"], rel=1e-9)
+    closed = LinearModel.from_npz(land / "closed_loop.npz")
+    assert closed.input_names == ["tau_in", "u_in", "d", "d_load"]
+    assert "force_error" in closed.output_names
+    assert any("boundary layer phi" in n for n in closed.notes)
+
+
+def test_linearize_refuses_a_break_the_phase_does_not_have(tmp_path, capsys):
+    assert main(["linearize", "descent-moon", "--break", "pressure",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "break_signal = 'pressure' is invalid: allowed values are tau, omega" in \
+        capsys.readouterr().err
+    assert main(["linearize", "landing-moon", "--phase", "descent",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "phase = 'descent' is invalid for the landing scenario" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

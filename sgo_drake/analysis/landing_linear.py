@@ -152,8 +152,6 @@ def build_landing_analysis_loop(params: SgoParams, scenario, controller: str = "
         notes.append(f"mission diagram with the PhaseSupervisor in input mode, phase fixed "
                      f"at {fixed_phase!r} ({FIXED_PHASES[fixed_phase]})")
     loop.notes = notes
-    if taps.inputs:  # the injections rest at 0 (simulation and trim), until fixed otherwise
-        loop.initializers.append(lambda root: _fix_taps(loop, root))
     return loop
 
 

@@ -459,6 +459,8 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     add_landing_probes(taps, ph, signals, force_ref.get_output_port())
 
     diagram = builder.Build()
+    if taps is not NO_TAPS:
+        initializers.extend(taps.initializers(diagram))
     diagram.set_name(f"landing_{scenario.target}_{controller}_{plant}"
                      + ("" if taps is NO_TAPS else "_taps"))
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario,

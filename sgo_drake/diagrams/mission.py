@@ -217,6 +217,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     add_landing_probes(taps, ph, signals, reference["force_ref"])
 
     diagram = builder.Build()
+    if taps is not NO_TAPS:
+        initializers.extend(taps.initializers(diagram))
     diagram.set_name(f"mission_{scenario.target}_{controller}_{plant}"
                      + ("" if fixed_phase is None else f"_{fixed_phase}_fixed")
                      + ("" if taps is NO_TAPS else "_taps"))

@@ -95,14 +95,14 @@ class Taps:
     def finish(self, guard) -> None:
         """Check the requested names and export ``y`` (called by the builder, before
         ``Build``). ``guard``: an output port that depends on the state."""
+        if self.break_signal is not None and self.break_signal not in self.points:
+            raise ValueError(f"break_signal = {self.break_signal!r} is invalid: this diagram's "
+                             f"break points are {', '.join(self.points)}")
         allowed_inputs = set(self.offered) | set(self.points)
         unknown = [n for n in self.inputs if n not in allowed_inputs]
         if unknown:
             raise ValueError(f"taps input {unknown[0]!r} is invalid: this diagram's injection "
                              f"points are {', '.join(self.offered)}")
-        if self.break_signal is not None and self.break_signal not in self.points:
-            raise ValueError(f"break_signal = {self.break_signal!r} is invalid: this diagram's "
-                             f"break points are {', '.join(self.points)}")
         for name in self.outputs:
             if name not in self.ports:
                 raise ValueError(f"taps output {name!r} is invalid: allowed outputs are "
@@ -114,6 +114,15 @@ class Taps:
                 self._builder.Connect(self.ports[name], mux.get_input_port(i))
             self._builder.Connect(guard, mux.get_input_port(len(self.outputs)))
             self._builder.ExportOutput(mux.get_output_port(), "y")
+
+    def initializers(self, diagram) -> list:
+        """``fn(root_context)`` for the ClosedLoop: fixes ``u`` at 0 (the injections off;
+        a cut signal at 0 until the analysis fixes its operating value)."""
+        if not self.inputs:
+            return []
+        port = diagram.GetInputPort("u")
+        zeros = [0.0] * len(self.inputs)
+        return [lambda root: port.FixValue(root, zeros)]
 
     @property
     def output_names(self) -> list:
