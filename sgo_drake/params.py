@@ -541,6 +541,10 @@ class DisturbanceParams(_Validated):
     irregular_seed: int = _p(0, "-", "assumed", "seed of the irregular force", lo=0)
 
 
+#: Initial states of a run (``Scenario.start``); which phases accept which: the builders.
+SCENARIO_STARTS = ("equilibrium", "hang", "rest")
+
+
 @dataclass(frozen=True)
 class Scenario(_Validated):
     """One run: gravity target, drop height, disturbance, time span and integrator."""
@@ -548,8 +552,10 @@ class Scenario(_Validated):
     target: str = _p("moon", "-", "paper", "gravity target", choices=tuple(GRAVITY_TARGETS))
     h: float = _p(1.0, "m", "paper", "drop height of the load above the support", lo=0)
     start: str = _p("equilibrium", "-", "R-4",
-                    "initial state: descent equilibrium (x_p0, u0) or a 1 g hang at u0",
-                    choices=("equilibrium", "hang"))
+                    "initial state: descent equilibrium (x_p0, u0; a landing run: touchdown "
+                    "after an ideal descent from h), a 1 g hang at u0 (descent, mission), or "
+                    "rest on the support at the static sag (landing)",
+                    choices=SCENARIO_STARTS)
     t_final: float = _p(0.5, "s", "assumed", "simulated time span", lo=0, lo_open=True)
     disturbance: DisturbanceParams = field(default_factory=DisturbanceParams)
     simulator_config: SimulatorConfig = field(default_factory=_default_simulator_config)

@@ -74,8 +74,8 @@ SCENARIOS.update({
     "rejection-moon": ScenarioSpec(
         "landing", "moon", 3.0,
         "paper Section 5B (Fig. 12): constant-force hold of the load resting on the support "
-        "(set down at h = 0) under a seeded irregular force on the load, 20 N peak",
-        disturbance="irregular", h=0.0),
+        "at its static sag under a seeded irregular force on the load, 20 N peak",
+        disturbance="irregular", h=0.0, overrides=("scenario.start=rest",)),
 })
 
 #: Default plant of each phase: the paper's descent runs use eq. 7, landing needs the rig.

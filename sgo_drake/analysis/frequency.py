@@ -378,7 +378,8 @@ def bode_figure(freq, responses: dict, title: str = "", margins: dict | None = N
 
 
 def comparison_figure(analyses: dict, title: str = ""):
-    """Controllers compared: |L| and arg L, |S| (and |T| dashed), and |d -> F - F_r|.
+    """Controllers compared: |L| and arg L, |S| (and |T| dashed), and |d -> F - F_r| (the
+    disturbance of the analyses: ``d``, or ``d_load`` for the landing).
 
     ``analyses``: label -> :class:`LoopAnalysis`.
     """
@@ -395,11 +396,12 @@ def comparison_figure(analyses: dict, title: str = ""):
         a_d.semilogx(w, bode(w, an.d_to_force_error)[0], lw=1.3, color=c, label=label)
     first = next(iter(analyses.values()))
     a_d.semilogx(first.freq, bode(first.freq, first.plant_d_to_force_error)[0], color="k",
-                 lw=0.8, ls=":", label="plant, torque held")
+                 lw=0.8, ls=":", label="plant, commands held")
     a_l.set_ylabel("|L| [dB]")
     a_p.set_ylabel("arg L [deg]")
     a_s.set_ylabel("|S|, |T| [dB]")
-    a_d.set_ylabel("|F - F_r| / |d| [dB re 1 N/(N m)]")
+    unit = "N/N" if first.disturbance == "d_load" else "N/(N m)"
+    a_d.set_ylabel(f"|F - F_r| / |{first.disturbance}| [dB re 1 {unit}]")
     for ax in axes.flat:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, loc="best")

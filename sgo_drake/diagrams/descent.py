@@ -89,6 +89,15 @@ def _noisy(builder, name, port, std, period, size=1):
     return adder.get_output_port()
 
 
+def check_not_resting(scenario: Scenario, what: str) -> None:
+    """Refuse ``scenario.start = 'rest'`` (the landing's rest on the support) for a run that
+    starts with the descent."""
+    if scenario.start == "rest":
+        raise ValueError(f"scenario.start = 'rest' is invalid for a {what} run: allowed values "
+                         "are 'equilibrium' and 'hang' ('rest', on the support at the static "
+                         "sag, is a landing start)")
+
+
 def add_disturbances(builder, scenario: Scenario, t_final: float):
     """Drum-torque (d1, d2) and load-force (irregular) disturbance sources."""
     dist = scenario.disturbance
@@ -154,6 +163,7 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         log_period: sampling period of the logged signals (s).
     """
     check_choice("controller", controller, sorted(DESCENT_CONTROLLERS))
+    check_not_resting(scenario, "descent")
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r
     op = operating_point(params, a_r)  # raises early if no PAM operating point exists

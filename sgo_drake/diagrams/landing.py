@@ -361,7 +361,7 @@ def check_full_plant(plant: str, what: str) -> None:
 def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
                   plant: str = "full", nominal: SgoParams | None = None,
                   log_period: float = 1e-3, pam_law: str = "pdt", taps: Taps | None = None,
-                  start: str = "touchdown") -> ClosedLoop:
+                  start: str | None = None) -> ClosedLoop:
     """The landing closed loop of the paper's Section 4.2, from touchdown.
 
     Args:
@@ -385,7 +385,8 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
             (``x1 - x2``), ``tau``, ``tau_command``, ``u_command`` and the controller's
             logged signals.
         start: ``touchdown`` (:func:`touchdown_state`) or ``rest`` (:func:`landing_rest_state`,
-            the static sag where the landing loop is in equilibrium).
+            the static sag where the landing loop is in equilibrium); None: ``rest`` if
+            ``scenario.start == "rest"``, else ``touchdown``.
 
     Returns a :class:`ClosedLoop` (phase ``"landing"``).
     Logged: the rig's signals (``x1`` ... ``u``, ``x_p``), ``tau``, ``tau_command``,
@@ -395,6 +396,12 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     check_choice("controller", controller, sorted(LANDING_CONTROLLERS))
     check_choice("pam_law", pam_law, PAM_LAWS)
     check_full_plant(plant, "landing")
+    if scenario.start == "hang":
+        raise ValueError("scenario.start = 'hang' is invalid for a landing run: allowed values "
+                         "are 'equilibrium' (touchdown after an ideal descent from h) and "
+                         "'rest' (at rest on the support at the static sag)")
+    if start is None:
+        start = "rest" if scenario.start == "rest" else "touchdown"
     check_choice("start", start, LANDING_STARTS)
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r

@@ -37,7 +37,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
                                             add_pdtrc_with_observer)
 from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
-                                        add_torque_path)
+                                        add_torque_path, check_not_resting)
 from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
                                         LandingControllerInputs, add_hold,
                                         add_landing_probes, add_load_cell_observer,
@@ -101,6 +101,7 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     check_full_plant(plant, "mission")
     if fixed_phase is not None:
         check_choice("fixed_phase", fixed_phase, tuple(FIXED_PHASES))
+    check_not_resting(scenario, "mission")
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r
     op = operating_point(params, a_r)

@@ -292,3 +292,21 @@ def test_touchdown_state_by_hand():
     v = math.sqrt(2 * 0.38 * 9.8)
     assert (s.x1, s.x2, s.x2_dot, s.omega) == pytest.approx((0.0, 0.0, -v, -v / 0.08))
     assert s.tau == pytest.approx(0.08 * 45 * 9.8 * 0.62 + 0.05 / 0.08 * (-v))
+
+
+def test_a_landing_run_can_start_at_rest_on_the_support_and_stays_there():
+    from sgo_drake.diagrams.descent import build_descent
+    from sgo_drake.scenarios import resolve_run
+
+    config = resolve_run("landing-moon", t_final=0.3, overrides=["scenario.start=rest"])
+    loop = build_landing(config.params, config.scenario)
+    x2_star = -config.params.rig.M * config.scenario.a_r / config.params.support.k_l
+    assert loop.initial_state.x2 == pytest.approx(x2_star)
+    result = simulate(loop)
+    assert np.max(np.abs(result["x2"] - x2_star)) < 1e-9  # an equilibrium: nothing moves
+    assert np.max(np.abs(result["F_p"] - result["F_ref"])) < 1e-6
+    with pytest.raises(ValueError, match="scenario.start = 'rest' is invalid for a descent"):
+        build_descent(config.params, config.scenario)
+    hang = dataclasses.replace(config.scenario, start="hang")
+    with pytest.raises(ValueError, match="scenario.start = 'hang' is invalid for a landing"):
+        build_landing(config.params, hang)
