@@ -52,15 +52,33 @@ import dataclasses
 
 import numpy as np
 
-from sgo_drake.analysis.frequency import (LoopAnalysis, crossing_from_below,
-                                          default_frequencies, margins)
-from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, LinearModel,
-                                       NoEquilibriumError, _leaf_contexts, _noise_free,
-                                       _transfer_state, check_linearizable, linearize,
-                                       linearize_plant,
-                                       snapshot, trim)
-from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LANDING_TAP_POINTS, PAM_LAWS,
-                                        build_landing, landing_rest_state)
+from sgo_drake.analysis.frequency import (
+    LoopAnalysis,
+    crossing_from_below,
+    default_frequencies,
+    margins,
+)
+from sgo_drake.analysis.linear import (
+    DiscreteStateError,
+    LinearizationError,
+    LinearModel,
+    NoEquilibriumError,
+    _leaf_contexts,
+    _noise_free,
+    _transfer_state,
+    check_linearizable,
+    linearize,
+    linearize_plant,
+    snapshot,
+    trim,
+)
+from sgo_drake.diagrams.landing import (
+    LANDING_CONTROLLERS,
+    LANDING_TAP_POINTS,
+    PAM_LAWS,
+    build_landing,
+    landing_rest_state,
+)
 from sgo_drake.diagrams.mission import FIXED_PHASES, build_mission
 from sgo_drake.diagrams.plant import set_plant_state
 from sgo_drake.diagrams.taps import Taps
@@ -210,11 +228,11 @@ def landing_rest_point(params: SgoParams, scenario, controller: str = "pdtrc",
     x2 = float(loop.plant.load.GetMyContextFromRoot(ctx).get_continuous_state_vector()[0])
     values = {name: _signal(loop, ctx, name) for name in
               ("F_p", "force_error", "slack", "tau", "u_command", "x1", "x2")}
-    notes = list(loop.notes) + [
-        f"landing rest point by trim: x2 = {1e3 * x2:.6g} mm (static sag -M a_r / k_l = "
-        f"{1e3 * guess.x2:.6g} mm), F_p = {values['F_p']:.6g} N, u = "
-        f"{values['u_command']:.6g} bar, tau = {values['tau']:.6g} N m; max |x_dot| = "
-        f"{np.max(np.abs(xdot)):.3g}"]
+    found = (f"landing rest point by trim: x2 = {1e3 * x2:.6g} mm (static sag -M a_r / k_l = "
+             f"{1e3 * guess.x2:.6g} mm), F_p = {values['F_p']:.6g} N, u = "
+             f"{values['u_command']:.6g} bar, tau = {values['tau']:.6g} N m; max |x_dot| = "
+             f"{np.max(np.abs(xdot)):.3g}")
+    notes = [*loop.notes, found]
     if not x2 < 0:
         notes.append("WARNING: the load rests at the support's contact point x2 = 0, where the "
                      "one-sided support force is not differentiable: the model takes the "
@@ -354,11 +372,11 @@ def analyse_phase_loop(params: SgoParams, scenario, controller: str = "pdtrc",
     L = loop_model.frequency_response(freq)
     peak = float(np.max(np.abs(L)))
     if peak < ZERO_LOOP_GAIN:  # rounding: no feedback passes this signal
+        said = (f"|L| <= {peak:.3g} over the frequency range: no feedback passes "
+                f"{break_signal!r} (its uses cancel), L = 0")
         loop_model = LinearModel(loop_model.A, loop_model.B, 0.0 * loop_model.C,
-                                 0.0 * loop_model.D, loop_model.state_names,
-                                 [break_signal], ["L"], loop_model.dt, loop_model.notes + [
-                                     f"|L| <= {peak:.3g} over the frequency range: no feedback "
-                                     f"passes {break_signal!r} (its uses cancel), L = 0"],
+                                 0.0 * loop_model.D, loop_model.state_names, [break_signal],
+                                 ["L"], loop_model.dt, [*loop_model.notes, said],
                                  loop_model.operating_point)
         L = np.zeros_like(L)
     g_cl = closed.transfer("force_error", dist)
