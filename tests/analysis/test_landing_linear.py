@@ -8,12 +8,21 @@ import pytest
 import scipy.signal
 from pydrake.systems.analysis import Simulator
 
-from sgo_drake.analysis.landing_linear import (DEFAULT_PAM_BOUNDARY_LAYER,
-                                               LANDING_CLOSED_INPUTS, LANDING_CLOSED_OUTPUTS,
-                                               analyse_phase_loop, build_landing_analysis_loop,
-                                               landing_rest_point, linearize_phase)
-from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, close_loop,
-                                       trim)
+from sgo_drake.analysis.landing_linear import (
+    DEFAULT_PAM_BOUNDARY_LAYER,
+    LANDING_CLOSED_INPUTS,
+    LANDING_CLOSED_OUTPUTS,
+    analyse_phase_loop,
+    build_landing_analysis_loop,
+    landing_rest_point,
+    linearize_phase,
+)
+from sgo_drake.analysis.linear import (
+    DiscreteStateError,
+    LinearizationError,
+    close_loop,
+    trim,
+)
 from sgo_drake.diagrams.plant import PlantState, set_plant_state
 from sgo_drake.params import operating_point
 from sgo_drake.scenarios import resolve_run
