@@ -17,13 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
-from pydrake.systems.framework import LeafSystem
 
 from sgo_drake.params import (ActuatorLimits, LandingOfMpcParams, OperatingPoint, RigParams,
                               SupportParams)
-from sgo_drake.systems.of_mpc_controller import _ESTIMATE, _SOLVERS, _STATS, STAT_NAMES
+from sgo_drake.systems.of_mpc_controller import _ESTIMATE, _SOLVERS, _STATS, MpcLeafSystem
+from sgo_drake.systems.of_mpc_controller import STAT_NAMES  # noqa: F401 (re-exported)
 from sgo_drake.systems.of_mpc_controller import _default_options as _osqp_options
-from sgo_drake.systems.of_mpc_controller import qp_statistics_from
 from sgo_drake.systems.pdt_landing_pam_controller import static_sag
 
 
@@ -234,7 +233,7 @@ def prediction_matrices(Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray, D: np.nda
 # --------------------------------------------------------------------------------------
 
 
-class LandingMpcController(LeafSystem):
+class LandingMpcController(MpcLeafSystem):
     """Landing OF-MPC: steady-state observer plus a box-constrained QP each period (float only).
 
     A discrete-time system (period ``h = mpc.period``, periodic discrete update at offset
@@ -434,37 +433,16 @@ class LandingMpcController(LeafSystem):
         self.pressure_applied_port = self.DeclareVectorInputPort("pressure_applied", 1)
         if self.gated:
             self.enable_port = self.DeclareVectorInputPort("enable", 1)
-        est_index = self.DeclareDiscreteState(np.concatenate([np.zeros(n),
-                                                              self.initial_command, [0.0]]))
-        stats_index = self.DeclareDiscreteState(np.zeros(len(STAT_NAMES)))
-        assert (int(est_index), int(stats_index)) == (_ESTIMATE, _STATS)
-        self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
-        est = {self.discrete_state_ticket(est_index)}
-        stats = {self.discrete_state_ticket(stats_index)}
+        est = self._declare_mpc_state(np.concatenate([np.zeros(n), self.initial_command, [0.0]]),
+                                      h, self._update)
         for port_name, index in (("tau", n), ("pressure_command", n + 1), ("d_hat", 4),
                                  ("d_load_hat", 5), ("x2_dot_hat", 3)):
             self.DeclareVectorOutputPort(
                 port_name, 1, lambda context, output, i=index:
                 output.SetAtIndex(0, self._estimate(context)[i]), est)
-        for port_name, index in (("qp_failures", 1), ("qp_slow_solves", 2),
-                                 ("qp_solve_time", 3)):
-            self.DeclareVectorOutputPort(
-                port_name, 1, lambda context, output, i=index:
-                output.SetAtIndex(0, self._stats(context)[i]), stats)
+        self._declare_qp_ports()
 
     # -- state access -------------------------------------------------------------------
-
-    @staticmethod
-    def _estimate(context):
-        return context.get_discrete_state(_ESTIMATE).get_value()
-
-    @staticmethod
-    def _stats(context):
-        return context.get_discrete_state(_STATS).get_value()
-
-    def qp_statistics(self, context) -> dict:
-        """The QP bookkeeping in ``context`` (this system's), by :data:`STAT_NAMES`."""
-        return qp_statistics_from(self._stats(context))
 
     def estimate(self, context) -> dict:
         """x_hat in absolute units (positions in the rig's frame) by :data:`STATE_NAMES`."""

@@ -155,7 +155,43 @@ class MpcLinearLaw:
 # --------------------------------------------------------------------------------------
 
 
-class OutputFeedbackMpcController(LeafSystem):
+class MpcLeafSystem(LeafSystem):
+    """What the descent and the landing OF-MPC share: the discrete state in two groups
+    (``_ESTIMATE``: the estimate and the held command; ``_STATS``: the QP bookkeeping of
+    :data:`STAT_NAMES`), one periodic update, and the QP counters as output ports."""
+
+    def _declare_mpc_state(self, estimate0, period: float, update) -> set:
+        """Declare both groups and the periodic update at offset 0; returns the
+        estimate's ticket set (for the ports computed from it)."""
+        est_index = self.DeclareDiscreteState(np.asarray(estimate0, float))
+        stats_index = self.DeclareDiscreteState(np.zeros(len(STAT_NAMES)))
+        assert (int(est_index), int(stats_index)) == (_ESTIMATE, _STATS)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, update)
+        self._stats_ticket = self.discrete_state_ticket(stats_index)
+        return {self.discrete_state_ticket(est_index)}
+
+    def _declare_qp_ports(self) -> None:
+        """Output ports ``qp_failures``, ``qp_slow_solves``, ``qp_solve_time`` (after the
+        controller's own ports, so those keep their indices)."""
+        for name in ("qp_failures", "qp_slow_solves", "qp_solve_time"):
+            self.DeclareVectorOutputPort(
+                name, 1, lambda context, output, i=STAT_NAMES.index(name):
+                output.SetAtIndex(0, self._stats(context)[i]), {self._stats_ticket})
+
+    @staticmethod
+    def _estimate(context):
+        return context.get_discrete_state(_ESTIMATE).get_value()
+
+    @staticmethod
+    def _stats(context):
+        return context.get_discrete_state(_STATS).get_value()
+
+    def qp_statistics(self, context) -> dict:
+        """The QP bookkeeping in ``context`` (this system's), by :data:`STAT_NAMES`."""
+        return qp_statistics_from(self._stats(context))
+
+
+class OutputFeedbackMpcController(MpcLeafSystem):
     """OF-MPC: steady-state observer plus a box-constrained QP each period (float only).
 
     A discrete-time system (period ``h = mpc.period``, periodic discrete update at offset
@@ -297,37 +333,15 @@ class OutputFeedbackMpcController(LeafSystem):
         self.omega_ref_port = self.DeclareVectorInputPort("omega_ref", 1)
         self.omega_ref_dot_port = self.DeclareVectorInputPort("omega_ref_dot", 1)
         self.tau_applied_port = self.DeclareVectorInputPort("tau_applied", 1)
-        est_index = self.DeclareDiscreteState(
-            np.array([self.initial_omega, 0.0, self.initial_torque]))
-        stats_index = self.DeclareDiscreteState(np.zeros(len(STAT_NAMES)))
-        assert (int(est_index), int(stats_index)) == (_ESTIMATE, _STATS)
-        self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._update)
-        est = {self.discrete_state_ticket(est_index)}
-        stats = {self.discrete_state_ticket(stats_index)}
+        est = self._declare_mpc_state([self.initial_omega, 0.0, self.initial_torque], h,
+                                      self._update)
         self.tau_port = self.DeclareVectorOutputPort("tau", 1, self._calc_tau, est)
         self.omega_hat_port = self.DeclareVectorOutputPort("omega_hat", 1,
                                                            self._calc_omega_hat, est)
         self.d_hat_port = self.DeclareVectorOutputPort("d_hat", 1, self._calc_d_hat, est)
-        self.qp_failures_port = self.DeclareVectorOutputPort(
-            "qp_failures", 1, self._calc_qp_failures, stats)
-        self.qp_slow_solves_port = self.DeclareVectorOutputPort(
-            "qp_slow_solves", 1, self._calc_qp_slow_solves, stats)
-        self.qp_solve_time_port = self.DeclareVectorOutputPort(
-            "qp_solve_time", 1, self._calc_qp_solve_time, stats)
+        self._declare_qp_ports()
 
     # -- state access -------------------------------------------------------------------
-
-    @staticmethod
-    def _estimate(context):
-        return context.get_discrete_state(_ESTIMATE).get_value()
-
-    @staticmethod
-    def _stats(context):
-        return context.get_discrete_state(_STATS).get_value()
-
-    def qp_statistics(self, context) -> dict:
-        """The QP bookkeeping in ``context`` (this system's), by :data:`STAT_NAMES`."""
-        return qp_statistics_from(self._stats(context))
 
     def set_initial_state(self, context, omega_hat: float, d_hat: float = 0.0,
                           tau: float | None = None) -> None:
@@ -396,15 +410,6 @@ class OutputFeedbackMpcController(LeafSystem):
 
     def _calc_d_hat(self, context, output):
         output.SetAtIndex(0, self._estimate(context)[1])
-
-    def _calc_qp_failures(self, context, output):
-        output.SetAtIndex(0, self._stats(context)[1])
-
-    def _calc_qp_slow_solves(self, context, output):
-        output.SetAtIndex(0, self._stats(context)[2])
-
-    def _calc_qp_solve_time(self, context, output):
-        output.SetAtIndex(0, self._stats(context)[3])
 
     # -- linear analysis ------------------------------------------------------------------
 
