@@ -197,6 +197,12 @@ def resolve_run(name: str, *, controller: str | None = None, plant: str | None =
     return config
 
 
+def landing_pam_law(config: RunConfig) -> str:
+    """The PAM law the landing builders get: ``config.pam_law`` for ``pdtrc``; the
+    baselines command the pressure themselves and take only the default."""
+    return config.pam_law if config.controller == "pdtrc" else "pdt"
+
+
 def build(config: RunConfig, log_period: float = 1e-3):
     """The closed loop of ``config``."""
     spec = SCENARIOS[config.scenario_name]
@@ -208,12 +214,12 @@ def build(config: RunConfig, log_period: float = 1e-3):
     if spec.phase == "landing":
         from sgo_drake.diagrams.landing import build_landing
 
-        pam_law = config.pam_law if config.controller == "pdtrc" else "pdt"
+        pam_law = landing_pam_law(config)
         return build_landing(config.params, config.scenario, config.controller, config.plant,
                              log_period=log_period, pam_law=pam_law)
     from sgo_drake.diagrams.mission import build_mission
 
-    pam_law = config.pam_law if config.controller == "pdtrc" else "pdt"
+    pam_law = landing_pam_law(config)
     return build_mission(config.params, config.scenario, config.controller, config.plant,
                          log_period=log_period, pam_law=pam_law)
 
@@ -236,10 +242,6 @@ def run(config: RunConfig, log_period: float = 1e-3):
     return result, metrics
 
 
-#: Break signals of ``linearize``, by the phase analysed.
-LINEAR_BREAK_SIGNALS = {"descent": ("tau", "omega"), "landing": ("tau", "pressure", "force")}
-
-
 def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float | None = None,
               phase: str | None = None, freq=None):
     """The loop analysis of ``config`` (a ``LoopAnalysis``) and its ``info`` dict.
@@ -255,8 +257,11 @@ def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float |
     Raises ValueError naming the option for a bad combination, before anything runs.
     """
     from sgo_drake.analysis.frequency import analyse_loop
-    from sgo_drake.analysis.landing_linear import analyse_phase_loop
-    from sgo_drake.analysis.linear import DEFAULT_OPERATING_TIME, LinearizationError
+    from sgo_drake.analysis.landing_linear import LANDING_BREAK_SIGNALS, analyse_phase_loop
+    from sgo_drake.analysis.linear import (BREAK_SIGNALS, DEFAULT_OPERATING_TIME,
+                                           LinearizationError)
+    from sgo_drake.diagrams.landing import check_full_plant
+    from sgo_drake.diagrams.mission import FIXED_PHASES
 
     kind = SCENARIOS[config.scenario_name].phase
     if kind == "mission" and phase is None:
@@ -270,34 +275,27 @@ def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float |
                          f"{config.scenario_name!r}: allowed value is {kind!r} (or none)")
     analysed = phase or kind
     if phase is not None:
-        check_choice("phase", phase, ("descent", "landing"))
+        check_choice("phase", phase, tuple(FIXED_PHASES))
     check_choice("break_signal", break_signal,
-                 LINEAR_BREAK_SIGNALS["descent" if kind == "descent" else "landing"])
+                 BREAK_SIGNALS if kind == "descent" else LANDING_BREAK_SIGNALS)
     if kind != "descent":
-        from sgo_drake.diagrams.landing import check_full_plant
-
         check_full_plant(config.plant, f"{kind} analysis")
     t_op = (min(DEFAULT_OPERATING_TIME, 0.5 * config.scenario.t_final)
             if t_operating is None else float(t_operating))
     info = {"scenario": config.scenario_name, "controller": config.controller,
             "plant": config.plant, "target": config.scenario.target, "phase": analysed}
-    pam_law = config.pam_law if config.controller == "pdtrc" else "pdt"
     if kind == "descent":
         analysis = analyse_loop(config.params, config.scenario, config.controller,
                                 config.plant, break_signal=break_signal, t=t_op, freq=freq)
-        info["operating_point"] = f"snapshot of the descent at t = {t_op:g} s"
-    elif kind == "landing":
-        analysis = analyse_phase_loop(config.params, config.scenario, config.controller,
-                                      pam_law, break_signal=break_signal, freq=freq)
-        info["operating_point"] = "landing rest at the static sag (trim)"
-    else:
-        analysis = analyse_phase_loop(config.params, config.scenario, config.controller,
-                                      pam_law, phase=phase, diagram="mission",
-                                      t=t_op if phase == "descent" else None,
-                                      break_signal=break_signal, freq=freq)
-        info["operating_point"] = (f"snapshot of the mission's descent at t = {t_op:g} s"
-                                   if phase == "descent" else
-                                   "landing rest at the static sag (trim)")
+    else:  # the landing loop, or the mission diagram with its phase fixed
+        analysis = analyse_phase_loop(
+            config.params, config.scenario, config.controller, landing_pam_law(config),
+            phase=analysed, diagram=kind, t=t_op if analysed == "descent" else None,
+            break_signal=break_signal, freq=freq)
+    info["operating_point"] = (
+        f"snapshot of the {'mission' if kind == 'mission' else 'descent'} trajectory at "
+        f"t = {t_op:g} s" if analysed == "descent" else
+        "landing rest at the static sag (trim)")
     return analysis, info
 
 
