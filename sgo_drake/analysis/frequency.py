@@ -38,11 +38,11 @@ from pathlib import Path
 import numpy as np
 import scipy.optimize
 
-from sgo_drake.analysis.linear import (LinearModel, _leaf_contexts, _plant_value,
-                                       build_analysis_loop, check_linearizable,
-                                       closed_loop_signals,
-                                       linearize_closed_loop, linearize_plant,
-                                       loop_transfer_model, ofmpc_sampled_data_model, snapshot)
+from sgo_drake.analysis.linear import (LinearModel, _plant_value, build_analysis_loop,
+                                       check_linearizable, closed_loop_signals,
+                                       continuous_states_by_path, linearize_closed_loop,
+                                       linearize_plant, loop_transfer_model,
+                                       ofmpc_sampled_data_model, snapshot)
 from sgo_drake.plotting import plt, save_figure  # Agg backend (files only)
 
 __all__ = ["LoopAnalysis", "analyse_loop", "bode", "bode_figure", "comparison_figure",
@@ -296,9 +296,7 @@ def analyse_loop(params, scenario, controller: str = "pdtrc", plant: str = "redu
     cl_model = linearize_closed_loop(closed, ctx, inputs, outputs,
                                      applied_torque=applied_torque)
     loop_model = loop_transfer_model(closed, ctx, break_signal, applied_torque=applied_torque)
-    state = {path: sub.get_continuous_state_vector().CopyToVector()
-             for path, _, sub in _leaf_contexts(closed.diagram, ctx)
-             if sub.num_continuous_states()}
+    state = continuous_states_by_path(closed.diagram, ctx)
     pm = linearize_plant(closed.params, scenario, plant, ["force_error", "velocity_error"],
                          state=state, tau=_plant_value(closed, ctx, "tau"), t=ctx.get_time())
     if loop_model.is_discrete:  # the OF-MPC: exact sampled-data responses to continuous d

@@ -52,33 +52,15 @@ import dataclasses
 
 import numpy as np
 
-from sgo_drake.analysis.frequency import (
-    LoopAnalysis,
-    crossing_from_below,
-    default_frequencies,
-    margins,
-)
-from sgo_drake.analysis.linear import (
-    DiscreteStateError,
-    LinearizationError,
-    LinearModel,
-    NoEquilibriumError,
-    _leaf_contexts,
-    _noise_free,
-    _transfer_state,
-    check_linearizable,
-    linearize,
-    linearize_plant,
-    snapshot,
-    trim,
-)
-from sgo_drake.diagrams.landing import (
-    LANDING_CONTROLLERS,
-    LANDING_TAP_POINTS,
-    PAM_LAWS,
-    build_landing,
-    landing_rest_state,
-)
+from sgo_drake.analysis.frequency import (LoopAnalysis, crossing_from_below,
+                                          default_frequencies, margins)
+from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, LinearModel,
+                                       NoEquilibriumError, _noise_free, _transfer_state,
+                                       check_linearizable, continuous_states_by_path,
+                                       eval_port, linearize, linearize_plant,
+                                       loop_transfer_from, snapshot, trim)
+from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LANDING_TAP_POINTS, PAM_LAWS,
+                                        build_landing, landing_rest_state)
 from sgo_drake.diagrams.mission import FIXED_PHASES, build_mission
 from sgo_drake.diagrams.plant import set_plant_state
 from sgo_drake.diagrams.taps import Taps
@@ -173,16 +155,8 @@ def build_landing_analysis_loop(params: SgoParams, scenario, controller: str = "
     return loop
 
 
-def _fix_taps(loop, context, values=None) -> None:
-    if loop.taps.inputs:
-        u = np.zeros(len(loop.taps.inputs)) if values is None else np.asarray(values, float)
-        loop.diagram.GetInputPort("u").FixValue(context, u)
-
-
 def _signal(loop, context, name: str) -> float:
-    port = loop.taps.ports[name]
-    sub = loop.diagram.GetSubsystemContext(port.get_system(), context)
-    return float(port.Eval(sub)[0])
+    return eval_port(loop.diagram, loop.taps.ports[name], context)
 
 
 @dataclasses.dataclass
@@ -207,9 +181,8 @@ def landing_rest_point(params: SgoParams, scenario, controller: str = "pdtrc",
     Raises :class:`~sgo_drake.analysis.linear.NoEquilibriumError` where no equilibrium
     exists (e.g. a mission whose idle descent controller integrates its ramping error).
     """
-    loop = build_landing_analysis_loop(
-        params, scenario, controller, pam_law, outputs=("force_error", "slack"),
-        nominal=nominal, boundary_layer=boundary_layer, diagram=diagram)
+    loop = build_landing_analysis_loop(params, scenario, controller, pam_law, nominal=nominal,
+                                       boundary_layer=boundary_layer, diagram=diagram)
     ctx = loop.create_context()
     check_linearizable(loop.diagram, ctx)
     guess = landing_rest_state(loop.params, scenario.a_r)
@@ -260,13 +233,12 @@ def _linearize_at(rest_or_snapshot, params, scenario, controller, pam_law, input
     u0 = np.zeros(len(inputs))
     if break_signal is not None:
         u0[inputs.index(break_signal)] = values[_BREAK_VALUE[break_signal]]
-    _fix_taps(loop, ctx, u0)
+    loop.taps.fix(loop.diagram, ctx, u0)
     model = linearize(loop.diagram, ctx, "u" if inputs else None, "y" if outputs else None,
                       allow_non_equilibrium=allow, input_names=inputs,
                       output_names=loop.taps.output_names, check_output=False)
     if outputs:
-        model = model.select(outputs=list(range(len(outputs))))
-        model.operating_point["y0"] = model.operating_point["y0"][:len(outputs)]
+        model = model.select(outputs=list(range(len(outputs))))  # the guard dropped
     model.notes = model.notes + extra_notes + (
         [f"loop broken at {break_signal!r}"] if break_signal else [])
     return model
@@ -288,8 +260,7 @@ def _operating_point(params, scenario, controller, pam_law, nominal, boundary_la
             "the mission's descent phase is not an equilibrium (the descent reference ramps, "
             "omega_ref = -a_r t / R): give the snapshot time t= to linearise along the "
             "trajectory")
-    loop = build_landing_analysis_loop(params, scenario, controller, pam_law,
-                                       outputs=("force_error",), nominal=nominal,
+    loop = build_landing_analysis_loop(params, scenario, controller, pam_law, nominal=nominal,
                                        boundary_layer=boundary_layer, diagram="mission",
                                        fixed_phase="descent")
     check_linearizable(loop.diagram, loop.create_context())
@@ -358,13 +329,8 @@ def analyse_phase_loop(params: SgoParams, scenario, controller: str = "pdtrc",
     closed = _linearize_at(point, *common, inputs, outputs, None, *tail)
     broken = _linearize_at(point, *common, [break_signal], [f"{break_signal}_return"],
                            break_signal, *tail)
-    loop_model = LinearModel(broken.A, broken.B, -broken.C, -broken.D, broken.state_names,
-                             [break_signal], ["L"], broken.dt,
-                             broken.notes + [f"L = -d({break_signal}_return)/d({break_signal})"],
-                             broken.operating_point)
-    state = {path: sub.get_continuous_state_vector().CopyToVector()
-             for path, _, sub in _leaf_contexts(loop.diagram, ctx)
-             if sub.num_continuous_states()}
+    loop_model = loop_transfer_from(broken, break_signal)
+    state = continuous_states_by_path(loop.diagram, ctx)
     plant = linearize_plant(loop.params, scenario, "full", ["force_error", velocity],
                             state=state, tau=values["tau"], pressure=values["u_command"],
                             t=ctx.get_time())

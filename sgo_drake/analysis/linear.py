@@ -89,9 +89,8 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import (Diagram, DiagramBuilder, InputPortIndex,
                                        InputPortSelection, OutputPortIndex,
                                        OutputPortSelection)
-from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplexer,
-                                        FirstOrderTaylorApproximation, Gain, Linearize,
-                                        Multiplexer)
+from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer,
+                                        FirstOrderTaylorApproximation, Linearize)
 
 from sgo_drake.analysis.simulate import copy_simulator_config
 from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS, ControllerInputs
@@ -99,6 +98,7 @@ from sgo_drake.diagrams.descent import ClosedLoop, add_disturbances, add_torque_
 from sgo_drake.diagrams.plant import (PLANT_VARIANTS, add_plant, descent_equilibrium,
                                       hang_at_1g)
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
+from sgo_drake.diagrams.taps import add_error_signals, add_sum, export_signals
 from sgo_drake.params import check_choice, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.sensors import FilteredDerivative
@@ -258,10 +258,14 @@ class LinearModel:
             [self.input_index(n) for n in inputs]
         oo = list(range(len(self.output_names))) if outputs is None else \
             [self.output_index(n) for n in outputs]
+        op = dict(self.operating_point)
+        for key, picked, n in (("u0", ii, len(self.input_names)),
+                               ("y0", oo, len(self.output_names))):
+            if key in op and np.size(op[key]) == n:  # the operating values follow
+                op[key] = np.asarray(op[key])[picked]
         return LinearModel(self.A, self.B[:, ii], self.C[oo], self.D[np.ix_(oo, ii)],
                            self.state_names, [self.input_names[i] for i in ii],
-                           [self.output_names[o] for o in oo], self.dt, list(self.notes),
-                           dict(self.operating_point))
+                           [self.output_names[o] for o in oo], self.dt, list(self.notes), op)
 
     def zeros(self, output=None, input=None) -> np.ndarray:
         """Zeros of one SISO channel (1/s, or z), from ``scipy.signal.ss2zpk``."""
@@ -317,6 +321,19 @@ def close_loop(open_model: LinearModel, loop_input, loop_output) -> LinearModel:
 
 # --------------------------------------------------------------------------------------
 # Contexts, state names and checks.
+
+
+def eval_port(diagram, port, root_context) -> float:
+    """The scalar value of an internal output ``port`` of ``diagram`` in ``root_context``."""
+    return float(port.Eval(diagram.GetSubsystemContext(port.get_system(), root_context))[0])
+
+
+def continuous_states_by_path(diagram, root_context) -> dict:
+    """Subsystem path -> its continuous state vector, for every leaf that has one (the
+    ``state`` argument of :func:`linearize_plant`)."""
+    return {path: sub.get_continuous_state_vector().CopyToVector()
+            for path, _, sub in _leaf_contexts(diagram, root_context)
+            if sub.num_continuous_states()}
 
 
 def _leaf_contexts(system, context, prefix=""):
@@ -612,34 +629,7 @@ class AnalysisLoop(ClosedLoop):
 
     def eval(self, name: str, context) -> float:
         """The value of signal ``name`` in a context of this loop's diagram."""
-        port = self.ports[name]
-        return float(port.Eval(self.diagram.GetSubsystemContext(port.get_system(), context))[0])
-
-
-def _add(builder, name, a, b, gain_b=1.0):
-    """Port ``a + gain_b * b`` (``a`` itself if ``b`` is None)."""
-    if b is None:
-        return a
-    if gain_b != 1.0:
-        g = builder.AddNamedSystem(f"{name}_gain", Gain(gain_b, 1))
-        builder.Connect(b, g.get_input_port())
-        b = g.get_output_port()
-    adder = builder.AddNamedSystem(name, Adder(2, 1))
-    builder.Connect(a, adder.get_input_port(0))
-    builder.Connect(b, adder.get_input_port(1))
-    return adder.get_output_port()
-
-
-def _error_signals(builder, plant, reference, rig):
-    """omega_error, velocity_error (x2_dot - R omega_ref) and force_error (F_p - F_r)."""
-    return {
-        "omega_error": _add(builder, "lin_omega_error", plant.outputs["omega"],
-                            reference["omega_ref"], -1.0),
-        "velocity_error": _add(builder, "lin_velocity_error", plant.outputs["x2_dot"],
-                               reference["omega_ref"], -rig.R),
-        "force_error": _add(builder, "lin_force_error", plant.outputs["F_p"],
-                            reference["force_ref"], -1.0),
-    }
+        return eval_port(self.diagram, self.ports[name], context)
 
 
 def _noise_free(params: SgoParams, notes: list) -> SgoParams:
@@ -659,14 +649,6 @@ def _smooth_nominal(nominal: SgoParams, notes: list) -> SgoParams:
         return dataclasses.replace(nominal, descent=dataclasses.replace(
             nominal.descent, law="boundary_layer"))
     return nominal
-
-
-def _export_outputs(builder, ports, outputs, guard):
-    mux = builder.AddNamedSystem("lin_output_mux", Multiplexer([1] * (len(outputs) + 1)))
-    for i, name in enumerate(outputs):
-        builder.Connect(ports[name], mux.get_input_port(i))
-    builder.Connect(guard, mux.get_input_port(len(outputs)))
-    builder.ExportOutput(mux.get_output_port(), "y")
 
 
 def build_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
@@ -741,8 +723,8 @@ def build_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
         return None
 
     drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
-    drum_total = _add(builder, "lin_d_total", drum_d, source("d"))
-    load_total = _add(builder, "lin_d_load_total", load_d, source("d_load"))
+    drum_total = add_sum(builder, "lin_d_total", drum_d, source("d"))
+    load_total = add_sum(builder, "lin_d_load_total", load_d, source("d_load"))
     builder.Connect(drum_total, ph.inputs["drum_disturbance"])
     builder.Connect(load_total, ph.inputs["load_disturbance"])
     if plant == "full":
@@ -758,7 +740,7 @@ def build_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
     if break_signal == "omega":
         omega_meas = source("omega")
     else:
-        omega_meas = _add(builder, "lin_omega_meas", ph.outputs["omega"], source("n_omega"))
+        omega_meas = add_sum(builder, "lin_omega_meas", ph.outputs["omega"], source("n_omega"))
     measured = dict(ph.outputs)
     measured["omega"] = omega_meas
     if true.sensors.acceleration_source == "filtered":
@@ -777,14 +759,14 @@ def build_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
     if break_signal == "tau":
         tau_plant = source("tau")
     else:
-        tau_plant = _add(builder, "lin_tau_applied", tau_controller, source("tau_in"))
+        tau_plant = add_sum(builder, "lin_tau_applied", tau_controller, source("tau_in"))
     builder.Connect(tau_plant, ph.inputs["tau"])
     tau_measured = tau_plant if applied_torque == "plant" else tau_controller
     for port in cports.tau_applied_inputs:
         builder.Connect(tau_measured, port)
 
     ports = dict(ph.outputs)
-    ports.update(_error_signals(builder, ph, reference, true.rig))
+    ports.update(add_error_signals(builder, ph.outputs, reference, true.rig.R))
     ports.update({"omega_ref": reference["omega_ref"], "F_ref": reference["force_ref"],
                   "tau": tau_plant, "tau_command": cports.tau_command, "d": drum_total,
                   "d_load": load_total})
@@ -803,7 +785,7 @@ def build_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
             raise ValueError(f"output {name!r} is invalid: allowed outputs are "
                              f"{', '.join(sorted(ports))}")
     if outputs:
-        _export_outputs(builder, ports, list(outputs), ph.outputs["omega"])
+        export_signals(builder, ports, outputs, ph.outputs["omega"], "lin_output_mux")
 
     signals = SignalSet()
     for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g", "u",
@@ -1070,7 +1052,6 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
                       if snap_t is not None else [])
                    + ([f"loop broken at {break_signal!r}; tau_applied measured on the "
                        f"{applied_torque} side"] if break_signal else []))
-    model.operating_point["y0"] = model.operating_point["y0"][:len(outputs)]
     return model
 
 
@@ -1089,10 +1070,16 @@ def loop_transfer_model(closed_loop, context=None, break_signal: str = "tau", *,
                                   outputs=[f"{break_signal}_return"], t=t,
                                   break_signal=break_signal, applied_torque=applied_torque,
                                   allow_non_equilibrium=allow_non_equilibrium)
-    return LinearModel(model.A, model.B, -model.C, -model.D, model.state_names,
-                       [break_signal], ["L"], model.dt,
-                       model.notes + [f"L = -d({break_signal}_return)/d({break_signal})"],
-                       model.operating_point)
+    return loop_transfer_from(model, break_signal)
+
+
+def loop_transfer_from(broken: LinearModel, break_signal: str) -> LinearModel:
+    """``L = -d(<break_signal>_return)/d(<break_signal>)`` from the SISO model of a loop cut
+    at ``break_signal`` (input the cut signal, output its return)."""
+    return LinearModel(broken.A, broken.B, -broken.C, -broken.D, broken.state_names,
+                       [break_signal], ["L"], broken.dt,
+                       broken.notes + [f"L = -d({break_signal}_return)/d({break_signal})"],
+                       broken.operating_point)
 
 
 # --------------------------------------------------------------------------------------
@@ -1130,12 +1117,12 @@ def linearize_plant(params: SgoParams, scenario, plant: str = "reduced",
     ref = builder.AddNamedSystem("reference", DescentReference(params.rig, scenario.a_r))
     reference = {n: ref.GetOutputPort(n) for n in ("omega_ref", "omega_ref_dot", "force_ref")}
     ports = dict(ph.outputs)
-    ports.update(_error_signals(builder, ph, reference, params.rig))
+    ports.update(add_error_signals(builder, ph.outputs, reference, params.rig.R))
     for name in outputs:
         if name not in ports:
             raise ValueError(f"plant output {name!r} is invalid: allowed outputs are "
                              f"{', '.join(sorted(ports))}")
-    _export_outputs(builder, ports, list(outputs), ph.outputs["omega"])
+    export_signals(builder, ports, outputs, ph.outputs["omega"], "lin_output_mux")
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     ctx.SetTime(t)
@@ -1201,9 +1188,7 @@ def _ofmpc_parts(params, scenario, plant, nominal, inputs, outputs, break_signal
     tau0 = None
     if closed_loop is not None and context is not None:
         t0 = float(context.get_time())
-        state = {path: sub.get_continuous_state_vector().CopyToVector()
-                 for path, _, sub in _leaf_contexts(closed_loop.diagram, context)
-                 if sub.num_continuous_states()}
+        state = continuous_states_by_path(closed_loop.diagram, context)
         tau0 = _plant_value(closed_loop, context, "tau")
         snap = snapshot_time(context)
         if snap is not None:

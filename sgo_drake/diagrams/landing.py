@@ -304,10 +304,23 @@ def landing_rest_state(params: SgoParams, a_r: float) -> PlantState:
                       tau=rig.r * op.F_s + rig.drum_weight_torque)
 
 
+def add_rig_inputs(builder, params: SgoParams, scenario: Scenario, ph: PlantHandles,
+                   period: float, systems: dict, taps):
+    """The scenario's disturbances into the rig and the measured signals, through the tap
+    points ``d``, ``d_load`` and ``force`` (``taps`` is attached here, before its first
+    point). Returns (drum disturbance, load disturbance, measured ports by name)."""
+    taps.attach(builder)
+    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
+    drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
+    builder.Connect(drum_d, ph.inputs["drum_disturbance"])
+    builder.Connect(load_d, ph.inputs["load_disturbance"])
+    measured = add_sensors(builder, params, ph, period, systems)
+    measured["F_p"] = taps.route("force", measured["F_p"], "n_force")
+    return drum_d, load_d, measured
+
+
 def add_landing_probes(taps, ph: PlantHandles, signals: SignalSet, force_ref) -> None:
     """Offer the logged signals, ``force_error`` and ``slack`` to ``taps``; export ``y``."""
-    if taps is NO_TAPS:
-        return
     for name, port in signals.ports.items():
         taps.probe(name, port)
     taps.difference("force_error", ph.outputs["F_p"], force_ref)
@@ -417,14 +430,8 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     else:
         initial = touchdown_state(params, a_r, scenario.h)
     taps = taps or NO_TAPS
-    taps.attach(builder)
-
-    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
-    drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
-    builder.Connect(drum_d, ph.inputs["drum_disturbance"])
-    builder.Connect(load_d, ph.inputs["load_disturbance"])
-    measured = add_sensors(builder, params, ph, period, systems)
-    measured["F_p"] = taps.route("force", measured["F_p"], "n_force")
+    drum_d, load_d, measured = add_rig_inputs(builder, params, scenario, ph, period, systems,
+                                              taps)
 
     ci = LandingControllerInputs(builder=builder, params=nominal, a_r=a_r,
                                  operating_point=op_nominal, measured=measured,
@@ -466,8 +473,7 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     add_landing_probes(taps, ph, signals, force_ref.get_output_port())
 
     diagram = builder.Build()
-    if taps is not NO_TAPS:
-        initializers.extend(taps.initializers(diagram))
+    initializers.extend(taps.initializers(diagram))
     diagram.set_name(f"landing_{scenario.target}_{controller}_{plant}"
                      + ("" if taps is NO_TAPS else "_taps"))
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario,

@@ -36,13 +36,12 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
                                             add_pdtrc_with_observer)
-from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
-                                        add_torque_path, check_not_resting)
+from sgo_drake.diagrams.descent import ClosedLoop, add_torque_path, check_not_resting
 from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
                                         LandingControllerInputs, add_hold,
                                         add_landing_probes, add_load_cell_observer,
-                                        check_full_plant, log_measured_signals,
-                                        log_plant_signals)
+                                        add_rig_inputs, check_full_plant,
+                                        log_measured_signals, log_plant_signals)
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
@@ -119,14 +118,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     tau0 = min(max(initial.tau, lim.tau_min), lim.tau_max)
 
     taps = taps or NO_TAPS
-    taps.attach(builder)
-
-    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
-    drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
-    builder.Connect(drum_d, ph.inputs["drum_disturbance"])
-    builder.Connect(load_d, ph.inputs["load_disturbance"])
-    measured = add_sensors(builder, params, ph, period, systems)
-    measured["F_p"] = taps.route("force", measured["F_p"], "n_force")
+    drum_d, load_d, measured = add_rig_inputs(builder, params, scenario, ph, period, systems,
+                                              taps)
 
     # -- descent ----------------------------------------------------------------------
     ref = builder.AddNamedSystem("reference", DescentReference(nominal.rig, a_r))
@@ -211,15 +204,11 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     for name, port in landing.logged.items():
         signals.add(f"{name}_landing" if name in signals.ports else name, port)
     logger = add_signal_logger(builder, signals, log_period)
-    if taps is not NO_TAPS:  # the descent-phase errors, as build_analysis_loop names them
-        taps.difference("omega_error", ph.outputs["omega"], reference["omega_ref"])
-        taps.difference("velocity_error", ph.outputs["x2_dot"], reference["omega_ref"],
-                        params.rig.R)
+    taps.probe_descent_errors(ph.outputs, reference, params.rig.R)
     add_landing_probes(taps, ph, signals, reference["force_ref"])
 
     diagram = builder.Build()
-    if taps is not NO_TAPS:
-        initializers.extend(taps.initializers(diagram))
+    initializers.extend(taps.initializers(diagram))
     diagram.set_name(f"mission_{scenario.target}_{controller}_{plant}"
                      + ("" if fixed_phase is None else f"_{fixed_phase}_fixed")
                      + ("" if taps is NO_TAPS else "_taps"))

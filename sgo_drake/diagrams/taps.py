@@ -22,6 +22,45 @@ from __future__ import annotations
 from pydrake.systems.primitives import Adder, Demultiplexer, Gain, Multiplexer
 
 
+def add_sum(builder, name: str, a, b, gain_b: float = 1.0):
+    """Port ``a + gain_b * b`` (an Adder named ``name``; ``a`` itself if ``b`` is None)."""
+    if b is None:
+        return a
+    if gain_b != 1.0:
+        g = builder.AddNamedSystem(f"{name}_gain", Gain(float(gain_b), 1))
+        builder.Connect(b, g.get_input_port())
+        b = g.get_output_port()
+    adder = builder.AddNamedSystem(name, Adder(2, 1))
+    builder.Connect(a, adder.get_input_port(0))
+    builder.Connect(b, adder.get_input_port(1))
+    return adder.get_output_port()
+
+
+def add_error_signals(builder, plant_outputs: dict, reference: dict, R: float,
+                      prefix: str = "lin") -> dict:
+    """The descent errors against ``DescentReference``'s ports: ``omega_error``
+    (``omega - omega_ref``), ``velocity_error`` (``x2_dot - R omega_ref``) and
+    ``force_error`` (``F_p - F_r``)."""
+    return {
+        "omega_error": add_sum(builder, f"{prefix}_omega_error", plant_outputs["omega"],
+                               reference["omega_ref"], -1.0),
+        "velocity_error": add_sum(builder, f"{prefix}_velocity_error", plant_outputs["x2_dot"],
+                                  reference["omega_ref"], -R),
+        "force_error": add_sum(builder, f"{prefix}_force_error", plant_outputs["F_p"],
+                               reference["force_ref"], -1.0),
+    }
+
+
+def export_signals(builder, ports: dict, names, guard, name: str = "taps_output_mux") -> None:
+    """Export ``ports[n]`` for ``n`` in ``names``, then ``guard``, as one output ``y``."""
+    names = list(names)
+    mux = builder.AddNamedSystem(name, Multiplexer([1] * (len(names) + 1)))
+    for i, n in enumerate(names):
+        builder.Connect(ports[n], mux.get_input_port(i))
+    builder.Connect(guard, mux.get_input_port(len(names)))
+    builder.ExportOutput(mux.get_output_port(), "y")
+
+
 class Taps:
     """Injection, break and probe points requested by an analysis (see the module doc).
 
@@ -82,15 +121,17 @@ class Taps:
         """Offer signal ``name`` as an output (the first port offered under a name wins)."""
         self.ports.setdefault(name, port)
 
-    def difference(self, name: str, a, b, gain_b: float = 1.0):
-        """Probe ``name = a - gain_b b`` (adds an Adder; only analysis diagrams get it)."""
-        neg = self._builder.AddNamedSystem(f"taps_{name}_minus", Gain(-float(gain_b), 1))
-        self._builder.Connect(b, neg.get_input_port())
-        adder = self._builder.AddNamedSystem(f"taps_{name}", Adder(2, 1))
-        self._builder.Connect(a, adder.get_input_port(0))
-        self._builder.Connect(neg.get_output_port(), adder.get_input_port(1))
-        self.probe(name, adder.get_output_port())
-        return adder.get_output_port()
+    def difference(self, name: str, a, b, gain_b: float = 1.0) -> None:
+        """Probe ``name = a - gain_b b`` (an Adder only analysis diagrams get), unless a
+        probe of that name is already offered."""
+        if name not in self.ports:
+            self.probe(name, add_sum(self._builder, f"taps_{name}", a, b, -gain_b))
+
+    def probe_descent_errors(self, plant_outputs: dict, reference: dict, R: float) -> None:
+        """Probe :func:`add_error_signals` (the descent errors against the reference)."""
+        for name, port in add_error_signals(self._builder, plant_outputs, reference, R,
+                                            prefix="taps").items():
+            self.probe(name, port)
 
     def finish(self, guard) -> None:
         """Check the requested names and export ``y`` (called by the builder, before
@@ -108,21 +149,18 @@ class Taps:
                 raise ValueError(f"taps output {name!r} is invalid: allowed outputs are "
                                  f"{', '.join(sorted(self.ports))}")
         if self.outputs:
-            mux = self._builder.AddNamedSystem("taps_output_mux",
-                                               Multiplexer([1] * (len(self.outputs) + 1)))
-            for i, name in enumerate(self.outputs):
-                self._builder.Connect(self.ports[name], mux.get_input_port(i))
-            self._builder.Connect(guard, mux.get_input_port(len(self.outputs)))
-            self._builder.ExportOutput(mux.get_output_port(), "y")
+            export_signals(self._builder, self.ports, self.outputs, guard)
+
+    def fix(self, diagram, context, values=None) -> None:
+        """Fix the exported ``u`` of ``diagram`` in ``context`` (zeros by default)."""
+        if self.inputs:
+            diagram.GetInputPort("u").FixValue(
+                context, [0.0] * len(self.inputs) if values is None else list(values))
 
     def initializers(self, diagram) -> list:
         """``fn(root_context)`` for the ClosedLoop: fixes ``u`` at 0 (the injections off;
         a cut signal at 0 until the analysis fixes its operating value)."""
-        if not self.inputs:
-            return []
-        port = diagram.GetInputPort("u")
-        zeros = [0.0] * len(self.inputs)
-        return [lambda root: port.FixValue(root, zeros)]
+        return [lambda root: self.fix(diagram, root)] if self.inputs else []
 
     @property
     def output_names(self) -> list:
@@ -131,7 +169,8 @@ class Taps:
 
 
 class _NoTaps:
-    """The builders' default: every tap point is a plain wire, nothing is exported."""
+    """The builders' default: every tap point is a plain wire; nothing is added or
+    exported."""
 
     def attach(self, builder) -> None:
         pass
@@ -141,6 +180,18 @@ class _NoTaps:
 
     def probe(self, name: str, port) -> None:
         pass
+
+    def difference(self, name: str, a, b, gain_b: float = 1.0) -> None:
+        pass
+
+    def probe_descent_errors(self, plant_outputs: dict, reference: dict, R: float) -> None:
+        pass
+
+    def finish(self, guard) -> None:
+        pass
+
+    def initializers(self, diagram) -> list:
+        return []
 
 
 #: Used by the builders when ``taps=None``.
