@@ -128,10 +128,6 @@ def build_landing_analysis_loop(params: SgoParams, scenario, controller: str = "
     check_choice("pam_law", pam_law, PAM_LAWS)
     if break_signal is not None:
         check_choice("break_signal", break_signal, LANDING_BREAK_SIGNALS)
-    for name in inputs:
-        if name not in LANDING_INJECTIONS + LANDING_BREAK_SIGNALS:
-            raise ValueError(f"input {name!r} is invalid: allowed inputs are "
-                             f"{', '.join(LANDING_INJECTIONS)}")
     if controller == "ofmpc":
         raise DiscreteStateError(
             "cannot linearise the landing OF-MPC: it is a discrete-time controller (one QP "
@@ -184,7 +180,6 @@ def landing_rest_point(params: SgoParams, scenario, controller: str = "pdtrc",
     loop = build_landing_analysis_loop(params, scenario, controller, pam_law, nominal=nominal,
                                        boundary_layer=boundary_layer, diagram=diagram)
     ctx = loop.create_context()
-    check_linearizable(loop.diagram, ctx)
     guess = landing_rest_state(loop.params, scenario.a_r)
     set_plant_state(loop.plant, ctx, guess)
     try:
