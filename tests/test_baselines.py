@@ -13,7 +13,7 @@ from sgo_drake.diagrams.descent import build_descent
 from sgo_drake.params import (ActuatorLimits, DisturbanceParams, FfPidParams, OfMpcParams,
                               Scenario, SgoParams)
 
-#: Descent durations of the hand simulation (model notes section 6): Moon 1.107 s, Mars 0.733 s.
+#: Descent durations of the hand simulation (docs/model.md section 8.3): Moon 1.107 s, Mars 0.733 s.
 DESCENT_TIME = {"moon": 1.1, "mars": 0.73}
 
 

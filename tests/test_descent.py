@@ -125,7 +125,7 @@ def test_full_plant_descent_from_equilibrium_tracks():
 
 def test_full_plant_pam_load_mode_rings_after_release_from_a_1g_hang():
     """Released from a 1 g hang the force must drop by M a_r; the PAM-load mode (about
-    3 Hz, zeta about 0.35, model-notes R-4) rings in the load-cell force."""
+    3 Hz, zeta about 0.35, docs/model.md R-4) rings in the load-cell force."""
     params = SgoParams()
     result, m = _run(params, plant="full", disturbance="none", start="hang", t_final=1.0)
     M, a_r = params.rig.M, Scenario().a_r

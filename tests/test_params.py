@@ -1,4 +1,4 @@
-"""Parameters: defaults of model-notes section 6, derived quantities, validation, YAML."""
+"""Parameters: defaults of docs/model.md section 10, derived quantities, validation, YAML."""
 
 import dataclasses
 import math
@@ -12,7 +12,7 @@ from sgo_drake.params import (ActuatorLimits, DescentControllerParams, Disturban
                               replace_path)
 
 
-def test_derived_inertias_match_model_notes():
+def test_derived_inertias_match_the_documented_defaults():
     rig = RigParams()
     assert rig.M == 45.0
     assert rig.J == pytest.approx(0.5057, abs=1e-4)
@@ -25,7 +25,7 @@ def test_derived_inertias_match_model_notes():
     ("moon", 3.573, 16.3e3, 593.0, 367.5),
     ("mars", 3.091, 14.7e3, 540.0, 273.42),
 ])
-def test_operating_point_matches_model_notes_table(target, u0, K_a, K_b, F_s):
+def test_operating_point_matches_the_documented_table(target, u0, K_a, K_b, F_s):
     op = operating_point(SgoParams(), Scenario(target=target).a_r)
     assert op.F_s == pytest.approx(F_s, rel=1e-9)
     assert op.u0 == pytest.approx(u0, abs=5e-4)

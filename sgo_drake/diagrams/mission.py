@@ -13,7 +13,7 @@ mode) routing their commands::
 Both controllers see the same measurements and the same applied torque from t = 0, so the
 landing controller's states (observer, integrators, MPC estimate) are warm at touchdown.
 With ``controller="pdtrc"`` and ``share_observer=True`` (default) one PdT observer in its
-load-cell form (model-notes section 3: valid in both phases) feeds ``d_hat`` to the
+load-cell form (docs/model.md section 3.2: valid in both phases) feeds ``d_hat`` to the
 descent PdTRC and to the impedance law; ``share_observer=False`` keeps the descent
 registry's own descent-form observer for the descent and adds a load-cell one for the
 landing.

@@ -13,7 +13,7 @@ def DescentReference_(T):
     class Impl(LeafSystem_[T]):
         """Reference of a descent at the simulated gravity ``a_r`` (a source, no inputs).
 
-        With up and hoisting positive (model notes, R-2: the printed ``omega_r = a_r t / R``
+        With up and hoisting positive (docs/model.md, R-2: the printed ``omega_r = a_r t / R``
         would hoist)::
 
             omega_ref     = -a_r t / R

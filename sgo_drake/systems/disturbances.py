@@ -95,7 +95,7 @@ def drum_disturbance_rate(kind: str, t, scale: float = 1.0):
 def max_rate(kind: str, scale: float = 1.0, step: float = 1e-5) -> float:
     """D = max |d_dot| [N m/s] on a grid of spacing ``step`` over one common period (1 s).
 
-    This is the D of the observer's residual bound (model-notes R-6): 10 pi for d1,
+    This is the D of the observer's residual bound (docs/model.md R-6): 10 pi for d1,
     13 pi for d2 (both attained at t = 0, which is on the grid).
     """
     _check_kind("max_rate", kind)

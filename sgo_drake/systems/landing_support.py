@@ -1,4 +1,4 @@
-"""One-sided elastic landing support under the load (model-notes section 2)."""
+"""One-sided elastic landing support under the load (docs/model.md section 2.3)."""
 
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem

@@ -1,4 +1,4 @@
-"""Predefined-time robust descent controller (paper eqs. 20 and 22; model notes R-7, R-8)."""
+"""Predefined-time robust descent controller (paper eqs. 20 and 22; docs/model.md R-7, R-8)."""
 
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem

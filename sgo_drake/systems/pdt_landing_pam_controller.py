@@ -1,8 +1,8 @@
 """PAM pressure laws of the landing buffering phase.
 
-:class:`PdTLandingPamController` is the paper's PdT sliding-mode law (eqs. 27-29, model notes
-R-13, R-14, R-15); :class:`ForceTrackingPamController` is the alternative of model-notes
-section 4 that inverts the force map f_y (eq. 10) for a constant cable force.
+:class:`PdTLandingPamController` is the paper's PdT sliding-mode law (eqs. 27-29, docs/model.md
+R-13, R-14, R-15); :class:`ForceTrackingPamController` is the alternative of
+docs/model.md section 4.3 that inverts the force map f_y (eq. 10) for a constant cable force.
 """
 
 import math
@@ -245,7 +245,7 @@ MIN_PRESSURE_GAIN = 1e-9
 @TemplateSystem.define("ForceTrackingPamController_")
 def ForceTrackingPamController_(T):
     class Impl(LeafSystem_[T]):
-        """PAM pressure that makes f_y equal a force set point (model-notes section 4).
+        """PAM pressure that makes f_y equal a force set point (docs/model.md section 4.3).
 
         f_y of eq. (10) is affine in ``u``, ``f_y = A + B u``; the law solves ``f_y = F_s``
         at the measured length ``x_p = x_p0 + x1 - x2`` and rate ``xpd = x1_dot - x2_dot``::

@@ -1,4 +1,4 @@
-"""Predefined-time disturbance observer (paper eq. 15; model notes R-5, R-6)."""
+"""Predefined-time disturbance observer (paper eq. 15; docs/model.md R-5, R-6)."""
 
 import math
 
@@ -37,7 +37,7 @@ def PdTDisturbanceObserver_(T):
 
             d_ap = J omega_dot + c_r omega + M g r + tau_w - tau_a
 
-        ``form="load_cell"`` (model notes, landing form; full plant eq. 8, valid in both
+        ``form="load_cell"`` (docs/model.md section 3.2; full plant eq. 8, valid in both
         phases) with the measured cable force ``F_p``::
 
             d_ap = J_L omega_dot + c_r omega + r F_p + tau_w - tau_a

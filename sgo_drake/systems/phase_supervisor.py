@@ -1,4 +1,4 @@
-"""Switch from the descent laws to the landing laws at touchdown (model-notes section 4)."""
+"""Switch from the descent laws to the landing laws at touchdown (docs/model.md section 5)."""
 
 import math
 

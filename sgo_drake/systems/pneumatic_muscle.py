@@ -28,7 +28,7 @@ def PneumaticMuscle_(T):
             f_y = (f1 + f2 u) + sum_i (b_i1 + b_i2 u) x_p_dot^i + sum_i (k_i1 + k_i2 u) x_p^i
 
         With ``pam.pressure_time_constant = T_u > 0`` the acting pressure is a first-order
-        valve lag (model-notes section 2, option)::
+        valve lag (docs/model.md section 2.4, an option)::
 
             u_dot = (u_cmd - u) / T_u
 

@@ -12,7 +12,7 @@ def FilteredDerivative_(T):
         """First-order filtered derivative of a scalar signal, ``s / (T s + 1)``.
 
         Used to obtain the acceleration ``omega_dot`` the observer needs from a measured
-        speed (model notes Section 3, "a filtered derivative: option")::
+        speed (docs/model.md section 6, the "filtered" acceleration option)::
 
             z_dot      = (y - z) / T
             derivative = (y - z) / T

@@ -61,7 +61,7 @@ def test_run_starts_at_touchdown_with_the_pam_at_its_operating_point(pdt_runs, t
         assert name in SIGNAL_UNITS, f"{name} has no unit"
 
 
-# -- the paper's objectives (model-notes section 4) ------------------------------------
+# -- the paper's objectives (docs/model.md section 4.4) --------------------------------
 
 
 @pytest.mark.parametrize("target", TARGETS)
@@ -172,7 +172,7 @@ def test_baselines_land_within_the_stroke_and_meet_the_objectives(controller, ta
 
 
 def test_with_a_valve_lag_the_landing_mpc_models_it_and_still_lands():
-    """pam.pressure_time_constant = 30 ms (model-notes option). Measured (Moon): OF-MPC,
+    """pam.pressure_time_constant = 30 ms (docs/model.md section 2.4). Measured (Moon): OF-MPC,
     whose model carries the lag, 7.9 N; PdTRC 201 N; both meet the specs after T_d."""
     params = SgoParams(pam=dataclasses.replace(PamParams(), pressure_time_constant=0.03))
     closed_loop, _, m_mpc = _run(params, "moon", controller="ofmpc")

@@ -24,7 +24,7 @@ PID = FfPidParams(rule="manual", kp=300.0, ki=2.0e4, kd=0.05, derivative_time_co
                   tracking_time_ratio=0.5)
 PI_NO_AW = FfPidParams(anti_windup="none")
 
-# By hand from the defaults (model notes section 6).
+# By hand from the defaults (docs/model.md section 10).
 J_BY_HAND = (2.259e-3 + 1.095e-2) * 4**2 + (0.5 + 0.5 + 45.0) * 0.08 * 0.08  # 0.505744
 C_P_BY_HAND = math.pi / (0.5 * 0.05 * math.sqrt(0.9 * 0.9))
 K_BL_BY_HAND = C_P_BY_HAND * (0.9 * 0.4**0.75 * 0.1**-0.5 + 0.9 * 0.4**1.25 * 0.1**0.5) \

@@ -14,7 +14,7 @@ RIG_W = RigParams(include_cable_weight=True, c_r=0.2, r=0.07)
 LANDING = LandingControllerParams()
 INPUTS = ["x1", "x1_dot", "x2", "x2_dot", "cable_force", "d_hat"]
 
-# By hand from the defaults (section 6 of the model notes).
+# By hand from the defaults (docs/model.md section 10).
 J_L_BY_HAND = (2.259e-3 + 1.095e-2) * 4**2 + (0.5 + 0.5) * 0.08 * 0.08  # 0.217744 kg m^2
 
 

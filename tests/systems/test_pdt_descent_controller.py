@@ -24,7 +24,7 @@ CTL_STRICT = DescentControllerParams(law="strict")
 LIMITS = ActuatorLimits()
 INPUTS = ["omega", "omega_ref", "omega_ref_dot", "d_hat"]
 
-# By hand from the defaults (section 6 of the model notes).
+# By hand from the defaults (docs/model.md section 10).
 J_BY_HAND = (2.259e-3 + 1.095e-2) * 4**2 + (0.5 + 0.5 + 45.0) * 0.08 * 0.08  # 0.505744
 C_P_BY_HAND = math.pi / (0.5 * 0.05 * math.sqrt(0.9 * 0.9))
 K_BL_BY_HAND = C_P_BY_HAND * (0.9 * 0.4**0.75 * 0.1**-0.5 + 0.9 * 0.4**1.25 * 0.1**0.5) \
@@ -197,7 +197,7 @@ def test_boundary_layer_gain_and_closed_loop_pole_match_hand_values():
     assert K_BL_BY_HAND == pytest.approx(412.51, abs=0.01)
     pole = closed_loop_pole(RIG, CTL)
     assert pole == pytest.approx(-(K_BL_BY_HAND + 0.05) / J_BY_HAND, rel=1e-12)
-    assert pole == pytest.approx(-815.76, abs=0.01)  # model notes: "near 815 1/s"
+    assert pole == pytest.approx(-815.76, abs=0.01)  # docs/model.md section 3.3: 815.8 1/s
 
 
 def test_scalar_conversion_keeps_configuration():

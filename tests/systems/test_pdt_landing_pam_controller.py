@@ -26,7 +26,7 @@ INPUTS = ["x1", "x1_dot", "x2", "x2_dot"]
 OUTPUTS = ["pressure_command", "pressure_unsaturated", "sliding_variable"]
 PHI = 0.05  # m/s, boundary layer of the linearisable law
 
-# By hand: M a_r / k_l with M = 45 kg, k_l = 15 kN/m (model notes: "static sag 4.9 mm, 11.2 mm")
+# By hand: M a_r / k_l with M = 45 kg, k_l = 15 kN/m (docs/model.md section 4.2: 4.9 mm, 11.17 mm)
 SAG_BY_HAND = {"moon": 45 * 9.8 / 6 / 15000, "mars": 45 * 0.38 * 9.8 / 15000}
 # c_L = pi / (eta_L T_d sqrt(alpha beta)) with 0.4, 0.6 s, 0.9, 0.9
 C_L_BY_HAND = math.pi / (0.4 * 0.6 * 0.9)

@@ -1,4 +1,4 @@
-"""PhaseSupervisor: touchdown witness (model-notes section 4) and the fixed-phase input mode."""
+"""PhaseSupervisor: touchdown witness (docs/model.md section 5) and the fixed-phase input mode."""
 
 import math
 
