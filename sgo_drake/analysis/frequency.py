@@ -43,6 +43,7 @@ from sgo_drake.analysis.linear import (LinearModel, _plant_value, build_analysis
                                        continuous_states_by_path, linearize_closed_loop,
                                        linearize_plant, loop_transfer_model,
                                        ofmpc_sampled_data_model, snapshot)
+from sgo_drake.output import JSON_ENCODING, dumps_json
 from sgo_drake.plotting import plt, save_figure  # Agg backend (files only)
 
 __all__ = ["LoopAnalysis", "analyse_loop", "bode", "bode_figure", "comparison_figure",
@@ -459,46 +460,48 @@ MARGIN_KEYS = ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
                "phase_crossover_rad_s", "peak_sensitivity", "bandwidth_rad_s")
 
 
-def _json_value(v):
-    return None if isinstance(v, float) and not math.isfinite(v) else v
-
-
 def write_loop_analysis(analysis: LoopAnalysis, out_dir, info: dict, title: str = "") -> None:
     """Write ``closed_loop.npz``, ``loop.npz``, ``margins.json`` and ``bode.png``.
 
     Each npz holds A, B, C, D, state_names, input_names, output_names (and dt, 0 for
     continuous time, notes, the operating point); ``loop.npz`` is the loop transfer ``L``
-    (``C (sI - A)^-1 B + D = L``). ``margins.json`` holds :data:`MARGIN_KEYS` (null where a
-    crossover does not exist: an infinite margin), ``disturbance_rejection_bandwidth_rad_s``
-    and an ``info`` block (``info`` plus the definitions and the analysis notes).
+    (``C (sI - A)^-1 B + D = L``). ``margins.json`` holds :data:`MARGIN_KEYS`,
+    ``disturbance_rejection_bandwidth_rad_s`` and an ``info`` block (``info`` plus the
+    definitions, the analysis notes and the ``encoding``), in the package's JSON convention
+    (:func:`sgo_drake.output.json_value`): an infinite margin (no crossover) is the string
+    ``"inf"``, an undefined value (the frequency of a crossover that does not exist) null.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     analysis.closed_model.to_npz(out / "closed_loop.npz")
     analysis.loop_model.to_npz(out / "loop.npz")
     m = analysis.margins
-    doc = {k: _json_value(float(m[k])) for k in MARGIN_KEYS}
-    doc["disturbance_rejection_bandwidth_rad_s"] = _json_value(
-        float(analysis.rejection_bandwidth_rad_s))
+    doc = {k: float(m[k]) for k in MARGIN_KEYS}
+    doc["disturbance_rejection_bandwidth_rad_s"] = float(analysis.rejection_bandwidth_rad_s)
     b = analysis.break_signal
     doc["info"] = dict(info, break_signal=b, dt_s=analysis.loop_model.dt,
-                       operating_time_s=analysis.operating_time, definitions={
+                       operating_time_s=analysis.operating_time, encoding=JSON_ENCODING,
+                       definitions={
         "loop": f"L = -d({b}_return)/d({b}): the wire is cut at {b}; the controllers' "
                 "applied-signal inputs are fed from the plant side of the cut; S = 1/(1+L), "
                 "T = L/(1+L)",
         "gain_margin_db": "-20 log10 |L| at the phase crossover nearest |L| = 1 "
-                          "(null: no phase crossover, infinite)",
+                          "(\"inf\": no phase crossover)",
         "phase_margin_deg": "180 + arg L at the gain crossover with the smallest margin "
-                            "(null: no gain crossover)",
+                            "(\"inf\": no gain crossover)",
+        "gain_crossover_rad_s": "frequency of that gain crossover, |L| = 1 (null: none)",
+        "phase_crossover_rad_s": "frequency of that phase crossover, Im L = 0 with Re L < 0 "
+                                 "(null: none)",
         "peak_sensitivity": "max over the frequency range of |S| (>= 1: |S| -> 1 as "
                             "w -> inf for a strictly proper loop)",
         "bandwidth_rad_s": "lowest frequency where |S| crosses -3 dB (1/sqrt 2) from below "
                            "(null: |S| never below -3 dB)",
         "disturbance_rejection_bandwidth_rad_s":
             f"lowest frequency where |G_cl / G_plant| of the disturbance {analysis.disturbance} "
-            "to the force error crosses -3 dB from below (G_plant: commands held)",
+            "to the force error crosses -3 dB from below (G_plant: commands held; "
+            "null: never)",
     }, notes=list(analysis.loop_model.notes))
-    (out / "margins.json").write_text(json.dumps(doc, indent=2) + "\n")
+    (out / "margins.json").write_text(dumps_json(doc) + "\n")
     fig = bode_figure(analysis.freq, {"L": analysis.L, "S": analysis.S, "T": analysis.T},
                       title=title, margins=m)
     save_figure(fig, out / "bode.png")

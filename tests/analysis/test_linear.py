@@ -317,4 +317,4 @@ def test_linearize_run_writes_models_margins_and_bode(tmp_path, controller):
         assert closed.dt == pytest.approx(1e-3) and loop.dt == pytest.approx(1e-3)
         assert doc["phase_crossover_rad_s"] == pytest.approx(math.pi / 1e-3)
     else:
-        assert doc["gain_margin_db"] is None  # no phase crossover: infinite
+        assert doc["gain_margin_db"] == "inf"  # no phase crossover: infinite

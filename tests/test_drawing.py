@@ -1,0 +1,90 @@
+"""`sgo-drake draw`: the format follows --out's extension; overwrite needs --force."""
+
+import os
+import shutil
+import stat
+
+import pytest
+
+from sgo_drake.cli import main
+
+needs_dot = pytest.mark.skipif(
+    shutil.which("dot") is None,
+    reason="Graphviz `dot` is not installed (apt-get install graphviz)")
+
+
+@pytest.fixture
+def no_build(monkeypatch):
+    """Fail the test if the diagram is built (the refusals must come before building)."""
+    import sgo_drake.scenarios
+
+    def build(*args, **kwargs):
+        raise AssertionError("the diagram was built")
+
+    monkeypatch.setattr(sgo_drake.scenarios, "build", build)
+
+
+@needs_dot
+@pytest.mark.parametrize("ext, signature", [
+    (".png", (b"\x89PNG\r\n\x1a\n",)), (".pdf", (b"%PDF",)), (".svg", (b"<svg", b"<?xml")),
+    (".SVG", (b"<svg", b"<?xml"))])
+def test_draw_writes_the_format_of_the_extension(tmp_path, ext, signature, capsys):
+    out = tmp_path / f"diagram{ext}"
+    assert main(["draw", "descent-moon", "--out", str(out)]) == 0
+    assert out.read_bytes().lstrip().startswith(signature)
+    assert capsys.readouterr().out.strip() == f"wrote {out}"
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no temporaries
+
+
+@pytest.mark.parametrize("name", ["diagram.jpg", "diagram.dot", "diagram"])
+def test_draw_refuses_another_extension_before_building(tmp_path, name, capsys, no_build):
+    out = tmp_path / name
+    assert main(["draw", "descent-moon", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and ".svg, .png, .pdf" in err[0]
+    suffix = os.path.splitext(name)[1]
+    assert (f"extension '{suffix}'" if suffix else "no extension") in err[0]
+    assert not out.exists()
+
+
+def test_draw_refuses_a_negative_depth(tmp_path, capsys, no_build):
+    out = tmp_path / "d.svg"
+    assert main(["draw", "descent-moon", "--max-depth", "-5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["sgo-drake draw: error: --max-depth = -5 is invalid: allowed range is "
+                   "[0, inf)"]
+    assert not out.exists()
+
+
+def test_draw_refuses_an_existing_file_without_force(tmp_path, capsys, no_build):
+    out = tmp_path / "d.svg"
+    out.write_text("mine")
+    assert main(["draw", "descent-moon", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(out) in err[0] and "--force" in err[0]
+    assert out.read_text() == "mine"
+
+
+@needs_dot
+def test_draw_force_replaces_the_file_with_a_umask_mode(tmp_path):
+    out = tmp_path / "d.png"
+    out.write_text("mine")
+    os.chmod(out, 0o600)
+    old = os.umask(0o027)
+    try:
+        assert main(["draw", "descent-moon", "--max-depth", "0", "--out", str(out),
+                     "--force"]) == 0
+    finally:
+        os.umask(old)
+    assert out.read_bytes().startswith(b"\x89PNG")
+    assert stat.S_IMODE(out.stat().st_mode) == 0o640
+    assert [p.name for p in tmp_path.iterdir()] == ["d.png"]
+
+
+def test_reproduce_re_exports_the_drawing_names():
+    import importlib
+
+    drawing = importlib.import_module("sgo_drake.drawing")
+    reproduce = importlib.import_module("sgo_drake.reproduce")  # the module, not the function
+    for name in ("draw_diagram", "GraphvizMissingError", "GRAPHVIZ_HINT"):
+        assert getattr(reproduce, name) is getattr(drawing, name)
