@@ -23,12 +23,21 @@ def _controller_names():
 
 
 def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    """The package's JSON convention (:func:`sgo_drake.output.json_value`): inf as "inf"."""
+    from sgo_drake.output import json_value
+
+    return json_value(value)
+
+
+def _wall_clock_block(result) -> dict:
+    """The run's machine-dependent numbers, for a separate ``wall_clock`` block."""
+    from sgo_drake.analysis.metrics import wall_clock_metrics
+
+    return {k: _json_safe(v) for k, v in wall_clock_metrics(result).items()}
 
 
 def _cmd_simulate(args) -> int:
+    from sgo_drake.analysis.metrics import WALL_CLOCK_KEYS
     from sgo_drake.analysis.simulate import SimulationError
     from sgo_drake.output import atomic_output_dir, check_output_dir
     from sgo_drake.plotting import descent_figure, landing_figure, save_figure
@@ -56,7 +65,9 @@ def _cmd_simulate(args) -> int:
                "disturbance": config.scenario.disturbance.kind,
                "t_final": config.scenario.t_final,
                "metrics": {k: _json_safe(v) for k, v in metrics.items()},
-               "run": {k: _json_safe(v) for k, v in result.info.items()}}
+               "wall_clock": _wall_clock_block(result),
+               "run": {k: _json_safe(v) for k, v in result.info.items()
+                       if k not in WALL_CLOCK_KEYS}}
     with atomic_output_dir(args.out, args.force) as tmp:
         result.write_csv(tmp / "signals.csv")
         (tmp / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -64,7 +75,8 @@ def _cmd_simulate(args) -> int:
         title = (f"{config.scenario_name}, {config.controller}, {config.plant} plant, "
                  f"disturbance {config.scenario.disturbance.kind}")
         if SCENARIOS[config.scenario_name].phase == "descent":
-            fig = descent_figure(result, title, config.params.descent.T_p)
+            fig = descent_figure(result, title, config.params.descent.T_p,
+                                 T_o=config.params.observer.T_o)
         else:
             fig = landing_figure(result, title, metrics.get("touchdown_time"),
                                  config.params.landing.T_d)
@@ -77,10 +89,13 @@ def _cmd_compare(args) -> int:
     from sgo_drake.analysis.simulate import SimulationError
     from sgo_drake.output import atomic_output_dir, check_output_dir
     from sgo_drake.plotting import comparison_figure, save_figure
-    from sgo_drake.scenarios import compare, comparison_markdown, resolve_run
+    from sgo_drake.scenarios import (SCENARIOS, compare, compare_disturbance,
+                                     comparison_markdown, resolve_run)
 
     try:
-        config = resolve_run(args.scenario, plant=args.plant, disturbance=args.disturbance,
+        config = resolve_run(args.scenario, plant=args.plant,
+                             disturbance=(args.disturbance if args.config else
+                                          compare_disturbance(args.scenario, args.disturbance)),
                              t_final=args.t_final, config_file=args.config,
                              overrides=args.set or ())
         check_output_dir(args.out, args.force)
@@ -92,18 +107,26 @@ def _cmd_compare(args) -> int:
     except SimulationError as err:
         print(f"sgo-drake compare: {err} (no output written)", file=sys.stderr)
         return 1
+    from sgo_drake.analysis.metrics import wall_clock_metrics
+
+    phase = SCENARIOS[config.scenario_name].phase
     table = {name: {k: _json_safe(v) for k, v in m.items()} for name, m in metrics.items()}
+    wall = {name: wall_clock_metrics(r) for name, r in results.items()}
+    params = config.params
     with atomic_output_dir(args.out, args.force) as tmp:
         (tmp / "comparison.json").write_text(json.dumps(
-            {"scenario": config.scenario_name, "plant": config.plant,
+            {"scenario": config.scenario_name, "phase": phase, "plant": config.plant,
              "disturbance": config.scenario.disturbance.kind,
-             "t_final": config.scenario.t_final, "metrics": table}, indent=2) + "\n")
-        markdown = comparison_markdown(config, metrics)
+             "t_final": config.scenario.t_final, "metrics": table,
+             "wall_clock": {name: {k: _json_safe(v) for k, v in w.items()}
+                            for name, w in wall.items()}}, indent=2) + "\n")
+        markdown = comparison_markdown(config, metrics, wall_clock=wall)
         (tmp / "comparison.md").write_text(markdown)
         title = (f"{config.scenario_name}, {config.plant} plant, disturbance "
                  f"{config.scenario.disturbance.kind}")
-        save_figure(comparison_figure(results, title, config.params.descent.T_p),
-                    tmp / "comparison.png")
+        fig = comparison_figure(results, title, params.descent.T_p, T_o=params.observer.T_o,
+                                T_d=params.landing.T_d, phase=phase)
+        save_figure(fig, tmp / "comparison.png")
     print(markdown, end="")
     print(f"wrote {args.out}/comparison.png, comparison.md, comparison.json")
     return 0
@@ -161,16 +184,17 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_draw(args) -> int:
-    from sgo_drake.reproduce import GraphvizMissingError, draw_diagram
+    from sgo_drake.drawing import check_max_depth, draw_diagram, output_format
+    from sgo_drake.output import check_output_file
     from sgo_drake.scenarios import resolve_run
 
     try:
+        output_format(args.out)
+        check_max_depth(args.max_depth)
+        check_output_file(args.out, args.force)
         config = resolve_run(args.scenario, controller=args.controller)
-        out = draw_diagram(config, args.out, max_depth=args.max_depth)
-    except GraphvizMissingError as err:
-        print(f"sgo-drake draw: error: {err}", file=sys.stderr)
-        return 2
-    except (ValueError, OSError, RuntimeError) as err:
+        out = draw_diagram(config, args.out, max_depth=args.max_depth, force=args.force)
+    except (ValueError, OSError, RuntimeError) as err:  # GraphvizMissingError included
         print(f"sgo-drake draw: error: {err}", file=sys.stderr)
         return 2
     print(f"wrote {out}")
@@ -185,14 +209,27 @@ def _print_summary(summary: dict, out) -> None:
     for key in ("force_error_max", "force_error_max_after_Tp", "velocity_error_max_after_Tp",
                 "observer_error_max_after_To", "settling_time_force", "torque_saturated_s",
                 "touchdown_time", "touchdown_speed", "max_compression",
-                "landing_force_error_max", "landing_force_error_max_after_Td",
-                "landing_velocity_max_after_Td", "pressure_saturated_s",
-                "pam_left_valid_range", "stroke_exceeded", "wall_time_s", "realtime_factor"):
+                "landing_force_error_max", "force_error_at_touchdown_instant",
+                "landing_force_error_max_after_Td", "landing_velocity_max_after_Td",
+                "meets_specs_after_Td", "pressure_saturated_s", "pam_left_valid_range",
+                "stroke_exceeded", "qp_failures", "qp_failures_landing"):
         if key in m and m[key] is not None:
-            value = m[key]
-            text = str(value).lower() if isinstance(value, bool) else f"{value:.6g}"
-            print(f"  {key:32s} {text}")
+            print(f"  {key:32s} {_summary_text(m[key])}")
+    wall = summary.get("wall_clock") or {}
+    if wall:
+        print("  wall clock (machine-dependent):")
+        for key, value in wall.items():
+            if value is not None:
+                print(f"    {key:30s} {_summary_text(value)}")
     print(f"wrote {out}/signals.csv, metrics.json, params.yaml, plot.png")
+
+
+def _summary_text(value) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (int, float)):
+        return f"{value:.6g}"
+    return str(value)
 
 
 def _add_run_options(sub_parser) -> None:
@@ -209,11 +246,25 @@ def _add_run_options(sub_parser) -> None:
                             help="a params.yaml of an earlier run (applied before --set)")
 
 
+def _version_text() -> str:
+    """sgo-drake's version and the installed Drake's, read without importing pydrake."""
+    from importlib import metadata
+
+    from sgo_drake import __version__
+
+    try:
+        drake = metadata.version("drake")
+    except metadata.PackageNotFoundError:
+        drake = "not installed"
+    return f"sgo-drake {__version__} (drake {drake}, Python {sys.version.split()[0]})"
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sgo-drake",
         description="Simulate and analyse suspension-based gravity offloading rigs "
                     "(Yan et al., Aerospace 2025) on Drake.")
+    parser.add_argument("--version", action="version", version=_version_text())
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -245,16 +296,25 @@ def make_parser() -> argparse.ArgumentParser:
     cmp_ = sub.add_parser(
         "compare", help="run PdTRC and the baselines on one scenario, side by side",
         description="Run several controllers on one scenario. Writes into --out: "
-                    "comparison.png (force-error and velocity-error traces), comparison.md "
-                    "and comparison.json (their metrics).")
+                    "comparison.png, comparison.md and comparison.json. Descent scenarios: "
+                    "force and velocity errors against the paper's claims, descent metrics "
+                    "(after T_p, T_o). Landing scenarios: F_p - F_s and the load velocity "
+                    "zoomed on the landing, landing metrics (after touchdown, after T_d). "
+                    "Mission scenarios: both plots, landing metrics. Wall-clock numbers "
+                    "(wall time, real-time factor, QP solves slower than the period) are "
+                    "kept apart: a 'wall clock (machine-dependent)' section and block.")
     cmp_.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name")
     cmp_.add_argument("--controllers", nargs="+", choices=_controller_names(),
                       default=["pdtrc", "ffpid", "ofmpc"], metavar="C",
                       help="controllers to compare (default: pdtrc ffpid ofmpc)")
-    cmp_.add_argument("--disturbance", choices=DISTURBANCES, default="d2",
-                      help="disturbance (default d2, the paper's Figs. 6-7)")
+    cmp_.add_argument("--disturbance", choices=DISTURBANCES, default=None,
+                      help="disturbance (default: the scenario's default: d2, the paper's "
+                           "Figs. 6-7, for descent scenarios; the scenario's own for landing "
+                           "and mission scenarios: none, irregular for rejection-moon; with "
+                           "--config, the file's)")
     cmp_.add_argument("--plant", choices=("reduced", "full"), default=None,
-                      help="plant model (default reduced, the paper's eq. 7)")
+                      help="plant model (default: reduced, the paper's eq. 7, for descent; "
+                           "full for landing and mission, which need it)")
     cmp_.add_argument("--t-final", type=float, default=None, metavar="S",
                       help="simulated time in seconds (default: the scenario's)")
     _add_run_options(cmp_)
@@ -314,23 +374,27 @@ def make_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=_cmd_reproduce)
 
     drw = sub.add_parser(
-        "draw", help="draw a scenario's built diagram as SVG (needs Graphviz)",
+        "draw", help="draw a scenario's built diagram as SVG, PNG or PDF (needs Graphviz)",
         description="Build the scenario's closed loop and render Drake's Graphviz "
-                    "description of it with `dot -Tsvg`.")
+                    "description of it with `dot`, in the format of --out's extension "
+                    "(.svg: dot -Tsvg, .png: -Tpng, .pdf: -Tpdf). An existing file needs "
+                    "--force.")
     drw.add_argument("scenario", choices=sorted(SCENARIOS), help="scenario name")
     drw.add_argument("--controller", choices=_controller_names(), default=None,
                      help="controller (default pdtrc)")
     drw.add_argument("--max-depth", type=int, default=1, metavar="N",
-                     help="subdiagram levels to expand (default 1: the plant as one block)")
-    drw.add_argument("--out", required=True, metavar="FILE.svg", help="output SVG file")
+                     help="subdiagram levels to expand, >= 0 (default 1: the plant as one "
+                          "block)")
+    drw.add_argument("--out", required=True, metavar="FILE.{svg,png,pdf}",
+                     help="output file; its extension picks the format")
+    drw.add_argument("--force", action="store_true",
+                     help="replace --out if it exists")
     drw.set_defaults(func=_cmd_draw)
     return parser
 
 
 def main(argv=None) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")  # the CLI writes files; it never opens a window
+    # no matplotlib.use(): the figures are drawn without pyplot (sgo_drake.plotting)
     parser = make_parser()
     args = parser.parse_args(argv)
     return args.func(args)

@@ -1,6 +1,6 @@
 """Typed, validated parameters of the SGO rig and its controllers.
 
-Every default is the table of ``model-notes.md`` section 6; each field carries its unit and
+Every default is in the table of ``docs/model.md`` section 10; each field carries its unit and
 source in ``dataclasses.field(metadata=...)`` (see :func:`parameter_table`). Derived
 quantities (J, J_L, M, F_s, u0, K_a, K_b, K_c) are computed by properties and
 :func:`operating_point`, never typed in.
@@ -12,17 +12,24 @@ Drake's typed loader (:func:`load_yaml`, :func:`save_yaml`).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+import numbers
+import re
 import typing
 from dataclasses import dataclass, field
 
+import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
 G_EARTH = 9.8  # m/s^2; the paper's value (367.5 N = 45 kg * 9.8 * 5/6)
 
 #: Gravity targets by name: fraction of g (paper, Section 4.1).
 GRAVITY_TARGETS = {"moon": 1.0 / 6.0, "mars": 0.38}
+
+#: Largest seed: Drake's RandomGenerator takes a 32-bit seed (larger ones wrap silently).
+SEED_MAX = 2**32 - 1
 
 
 # --------------------------------------------------------------------------------------
@@ -37,21 +44,66 @@ def _p(default, unit="", source="", doc="", lo=None, hi=None, lo_open=False,
     return field(default=default, metadata=meta)
 
 
+def _num_text(v) -> str:
+    return str(v) if isinstance(v, int) else f"{v:g}"
+
+
 def _range_text(meta) -> str:
     if meta["choices"] is not None:
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
     lo, hi = meta["lo"], meta["hi"]
-    left = "-inf" if lo is None else f"{lo:g}"
-    right = "inf" if hi is None else f"{hi:g}"
+    left = "-inf" if lo is None else _num_text(lo)
+    right = "inf" if hi is None else _num_text(hi)
     lb = "(" if (lo is None or meta["lo_open"]) else "["
     rb = ")" if (hi is None or meta["hi_open"]) else "]"
     return f"{lb}{left}, {right}{rb}"
 
 
+class ParameterTypeError(TypeError, ValueError):
+    """A field holds a value of the wrong kind (e.g. ``SgoParams.rig = None``).
+
+    A TypeError, and also a ValueError so that callers reporting bad input by catching
+    ValueError (the CLI) give it one line like any other bad value.
+    """
+
+
+def _short_repr(value, limit: int = 80) -> str:
+    """``repr(value)`` on one line, cut to ``limit`` characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _fail(cls_name, name, value, allowed, unit=""):
-    unit_text = f" {unit}" if unit else ""
-    raise ValueError(
-        f"{cls_name}.{name} = {value!r} is invalid: allowed range is {allowed}{unit_text}")
+    unit_text = f" {unit}" if unit and unit != "-" else ""
+    raise ValueError(f"{cls_name}.{name} = {_short_repr(value)} is invalid: allowed range is "
+                     f"{allowed}{unit_text}")
+
+
+def _fail_type(cls_name, name, value, expected):
+    article = "an" if expected.__name__[:1] in "AEIOU" else "a"
+    raise ParameterTypeError(
+        f"{cls_name}.{name} = {_short_repr(value)} is invalid: expected {article} "
+        f"{expected.__name__}, got {type(value).__name__}")
+
+
+def _check_divisor(cls_name, name, formula, compute, inputs, unit="", why=""):
+    """Raise ValueError unless the derived quantity ``name`` is finite and > 0.
+
+    For quantities a law divides by (or that must stay finite): ``compute()`` gives the
+    value; ``inputs`` lists the fields it is made of, for the message.
+    """
+    try:
+        value = compute()
+        value_text = f"{value:g}" + (f" {unit}" if unit else "")
+    except (ZeroDivisionError, OverflowError) as err:
+        value, value_text = math.nan, ("undefined (overflow)" if isinstance(err, OverflowError)
+                                       else "undefined (division by zero)")
+    if not (math.isfinite(value) and value > 0):
+        unit_text = f" {unit}" if unit else ""
+        why_text = f"; {why}" if why else ""
+        raise ValueError(f"{cls_name}.{name} = {formula} = {value_text} is invalid: "
+                         f"allowed range is a finite number in (0, inf){unit_text} "
+                         f"(from {inputs}){why_text}")
 
 
 def check_choice(name: str, value, allowed) -> None:
@@ -62,26 +114,71 @@ def check_choice(name: str, value, allowed) -> None:
                          f"{', '.join(str(a) for a in allowed)}")
 
 
+def _is_real(value) -> bool:
+    """A real number (int, float, numpy scalars, Fraction), but not a bool / numpy.bool_."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _coerce_number(cls_name, name, value, kind, meta):
+    """``value`` as a Python ``kind`` (float or int), or ValueError naming the field."""
+    ranged = meta["lo"] is not None or meta["hi"] is not None
+    wanted = ("an integer" if kind is int else "a finite number") + \
+        (" in " + _range_text(meta) if ranged else "")
+    if not _is_real(value):
+        _fail(cls_name, name, value, wanted, meta["unit"])
+    if kind is int and isinstance(value, numbers.Integral):
+        return int(value)
+    try:
+        as_float = float(value)
+    except (OverflowError, TypeError, ValueError):
+        as_float = math.nan
+    if not math.isfinite(as_float):
+        _fail(cls_name, name, value, wanted, meta["unit"])
+    if kind is int:
+        if not as_float.is_integer():
+            _fail(cls_name, name, value, wanted + " (no fractional part)", meta["unit"])
+        return int(as_float)
+    return as_float
+
+
 def _validate_fields(obj) -> None:
-    """Check every field against the range in its metadata."""
+    """Check every field's type and range; store numbers as the declared Python type.
+
+    A dataclass-typed field (and ``SimulatorConfig``) must hold an instance of its class
+    (else :class:`ParameterTypeError`). A float field takes any real number (numpy scalars
+    included, bools excluded) and stores a Python float; an int field takes an integral
+    real number and stores a Python int; bool and str fields store Python bool / str. The
+    classes are frozen, so the converted value is set with ``object.__setattr__``.
+    """
     cls_name = type(obj).__name__
+    hints = _field_types(type(obj))
     for f in dataclasses.fields(obj):
+        expected = hints.get(f.name)
+        value = getattr(obj, f.name)
+        if _is_dataclass_type(expected) or expected is SimulatorConfig:
+            if not isinstance(value, expected):
+                _fail_type(cls_name, f.name, value, expected)
+            continue
         meta = f.metadata
         if not meta:
             continue
-        value = getattr(obj, f.name)
+        original = value
+        if expected is bool:
+            if not isinstance(value, (bool, np.bool_)):
+                _fail(cls_name, f.name, value, _range_text(meta))
+            value = bool(value)
+        elif expected is str:
+            if not isinstance(value, str):
+                _fail(cls_name, f.name, value, _range_text(meta))
+            value = str(value)
+        elif expected in (float, int):
+            value = _coerce_number(cls_name, f.name, value, expected, meta)
+        if type(value) is not type(original):
+            object.__setattr__(obj, f.name, value)
         if meta.get("choices") is not None:
             if value not in meta["choices"]:
                 _fail(cls_name, f.name, value, _range_text(meta))
             continue
-        if meta.get("lo") is None and meta.get("hi") is None:
-            if isinstance(value, float) and not math.isfinite(value):
-                _fail(cls_name, f.name, value, "finite values", meta["unit"])
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not math.isfinite(value):
-            _fail(cls_name, f.name, value, "a finite number in " + _range_text(meta),
-                  meta["unit"])
         lo, hi = meta["lo"], meta["hi"]
         bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or \
               (hi is not None and (value > hi or (meta["hi_open"] and value == hi)))
@@ -140,6 +237,20 @@ class RigParams(_Validated):
     def drum_weight_torque(self) -> float:
         """Torque of the cable and PAM weight at the drum, if included [N m] (R-3)."""
         return (self.m_c + self.m_p) * self.g * self.r if self.include_cable_weight else 0.0
+
+    def _check_relations(self) -> None:
+        # the drum equations divide by J_L (full plant, eq. 8) and J (reduced, eq. 7)
+        _check_divisor("RigParams", "J_L", "(J_r + J_m) n^2 + (m_c + m_p) r R", lambda: self.J_L,
+                       f"J_r = {self.J_r:g}, J_m = {self.J_m:g}, n = {self.n:g}, "
+                       f"m_c = {self.m_c:g}, m_p = {self.m_p:g}, r = {self.r:g}, "
+                       f"R = {self.R:g}", "kg m^2",
+                       "the drum equation (8) divides by J_L" + (
+                           ": make J_r + J_m or m_c + m_p positive"
+                           if self.J_r + self.J_m == 0 and self.m_c + self.m_p == 0 else ""))
+        _check_divisor("RigParams", "J", "J_L + (m_l + m_s) r R", lambda: self.J,
+                       f"J_L = {self.J_L:g}, m_l = {self.m_l:g}, m_s = {self.m_s:g}, "
+                       f"r = {self.r:g}, R = {self.R:g}", "kg m^2",
+                       "the reduced model (7) divides by J")
 
 
 @dataclass(frozen=True)
@@ -231,6 +342,14 @@ class ObserverParams(_Validated):
         """G = pi / (2 delta_o T_o) (1/eps_o + eps_o) [N m/s] (paper eq. 15)."""
         return math.pi / (2 * self.delta_o * self.T_o) * (1 / self.eps_o + self.eps_o)
 
+    def _check_relations(self) -> None:
+        # the law divides by 2 delta_o T_o and eps_o; its linear pole is at most G / eps_o
+        inputs = f"T_o = {self.T_o:g}, delta_o = {self.delta_o:g}, eps_o = {self.eps_o:g}"
+        _check_divisor("ObserverParams", "gain", "pi / (2 delta_o T_o) (1/eps_o + eps_o)",
+                       lambda: self.gain, inputs, "N m/s")
+        _check_divisor("ObserverParams", "gain / eps_o", "G / eps_o (the linear pole bound)",
+                       lambda: self.gain / self.eps_o, inputs, "1/s")
+
 
 @dataclass(frozen=True)
 class DescentControllerParams(_Validated):
@@ -252,6 +371,25 @@ class DescentControllerParams(_Validated):
         """pi / (delta T_p sqrt(alpha beta)) [1/s]."""
         return math.pi / (self.delta * self.T_p * math.sqrt(self.alpha * self.beta))
 
+    def _check_relations(self) -> None:
+        # the law divides by delta T_p sqrt(alpha beta) and by eta_bl (eq. 22)
+        inputs = (f"T_p = {self.T_p:g}, delta = {self.delta:g}, alpha = {self.alpha:g}, "
+                  f"beta = {self.beta:g}")
+        _check_divisor("DescentControllerParams", "c_p", "pi / (delta T_p sqrt(alpha beta))",
+                       lambda: self.c_p, inputs, "1/s")
+
+        def layer_gain():
+            dl, eta = self.delta, self.eta_bl
+            a = self.alpha * self.lam ** (1.0 - dl / 2.0)
+            b = self.beta * self.lam ** (1.0 + dl / 2.0)
+            return self.c_p * (a * eta ** (-dl) + b * eta ** dl) + self.k / eta
+
+        _check_divisor("DescentControllerParams", "K_bl",
+                       "c_p (alpha lam^(1-delta/2) eta_bl^-delta + beta lam^(1+delta/2) "
+                       "eta_bl^delta) + k / eta_bl", layer_gain,
+                       f"{inputs}, lam = {self.lam:g}, eta_bl = {self.eta_bl:g}, k = {self.k:g}",
+                       "N m s/rad", "the boundary-layer gain of eq. 22")
+
 
 @dataclass(frozen=True)
 class LandingControllerParams(_Validated):
@@ -270,6 +408,14 @@ class LandingControllerParams(_Validated):
     boundary_layer: float = _p(0.0, "m/s", "assumed (R-8 analogue)",
                                "boundary layer phi of law (29) in s2; 0: the paper's law", lo=0)
 
+    def _check_relations(self) -> None:
+        # law (29) divides by eta_L T_d sqrt(alpha beta)
+        _check_divisor("LandingControllerParams", "c_L", "pi / (eta_L T_d sqrt(alpha beta))",
+                       lambda: math.pi / (self.eta_L * self.T_d
+                                          * math.sqrt(self.alpha * self.beta)),
+                       f"eta_L = {self.eta_L:g}, T_d = {self.T_d:g}, alpha = {self.alpha:g}, "
+                       f"beta = {self.beta:g}", "1/s")
+
 
 @dataclass(frozen=True)
 class SensorParams(_Validated):
@@ -278,7 +424,8 @@ class SensorParams(_Validated):
     sample_period: float = _p(0.0, "s", "assumed", "controller period (0: continuous)", lo=0)
     omega_noise_std: float = _p(0.0, "rad/s", "assumed", "white noise on omega", lo=0)
     force_noise_std: float = _p(0.0, "N", "assumed", "white noise on the load-cell force", lo=0)
-    noise_seed: int = _p(0, "-", "assumed", "seed of the measurement noise", lo=0)
+    noise_seed: int = _p(0, "-", "assumed", "seed of the measurement noise", lo=0,
+                         hi=SEED_MAX)
     acceleration_source: str = _p("plant", "-", "assumed",
                                   "omega_dot from the plant or a filtered derivative",
                                   choices=("plant", "filtered"))
@@ -332,6 +479,15 @@ class FfPidParams(_Validated):
     tracking_time_ratio: float = _p(1.0, "-", "assumed (T_t = T_i, Astrom-Hagglund)",
                                     "back-calculation time T_t as a multiple of T_i = K_p/K_i",
                                     lo=0, lo_open=True)
+
+    def _check_relations(self) -> None:
+        # back-calculation divides by K_i T_t, T_t = tracking_time_ratio K_p / K_i
+        if self.rule == "manual" and self.anti_windup == "back_calculation" and \
+                self.ki > 0 and not self.kp > 0:
+            _fail("FfPidParams", "kp", self.kp,
+                  "(0, inf) N m s/rad with rule = 'manual', ki > 0 and anti_windup = "
+                  "'back_calculation' (the tracking time T_t = tracking_time_ratio kp / ki "
+                  "would be 0): set kp (before ki, with --set) or anti_windup = 'none'")
 
 
 @dataclass(frozen=True)
@@ -517,6 +673,21 @@ class SgoParams(_Validated):
 # The run.
 
 
+def simulator_config_fields() -> tuple:
+    """The field names of Drake's ``SimulatorConfig`` in the installed Drake.
+
+    Read from the struct's own ``__fields__`` (the serialisation list pydrake publishes),
+    never listed by hand: the fields differ between releases (``publish_every_time_step``
+    was removed in Drake 1.54).
+    """
+    return tuple(f.name for f in SimulatorConfig.__fields__)
+
+
+def copy_simulator_config(config: SimulatorConfig) -> SimulatorConfig:
+    """An independent copy of ``config`` with every field the installed Drake has."""
+    return copy.deepcopy(config)
+
+
 def _default_simulator_config() -> SimulatorConfig:
     return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=1e-3,
                            accuracy=1e-6, use_error_control=True)
@@ -538,7 +709,8 @@ class DisturbanceParams(_Validated):
                                lo=0)
     irregular_bandwidth: float = _p(5.0, "Hz", "assumed", "cut-off of the irregular force",
                                     lo=0.1, lo_open=True)
-    irregular_seed: int = _p(0, "-", "assumed", "seed of the irregular force", lo=0)
+    irregular_seed: int = _p(0, "-", "assumed", "seed of the irregular force", lo=0,
+                             hi=SEED_MAX)
 
 
 #: Initial states of a run (``Scenario.start``); which phases accept which: the builders.
@@ -563,14 +735,30 @@ class Scenario(_Validated):
     def _check_relations(self) -> None:
         cfg = self.simulator_config
         if not isinstance(cfg, SimulatorConfig):
-            _fail("Scenario", "simulator_config", cfg, "a pydrake SimulatorConfig")
+            _fail_type("Scenario", "simulator_config", cfg, SimulatorConfig)
         if cfg.integration_scheme not in INTEGRATION_SCHEMES:
             _fail("Scenario", "simulator_config.integration_scheme", cfg.integration_scheme,
                   "one of " + ", ".join(INTEGRATION_SCHEMES))
-        if not cfg.max_step_size > 0:
-            _fail("Scenario", "simulator_config.max_step_size", cfg.max_step_size, "(0, inf)", "s")
-        if not cfg.accuracy > 0:
-            _fail("Scenario", "simulator_config.accuracy", cfg.accuracy, "(0, inf)")
+        fields = simulator_config_fields()  # never listed by hand: they vary with Drake
+        if not (math.isfinite(cfg.max_step_size) and cfg.max_step_size > 0):
+            _fail("Scenario", "simulator_config.max_step_size", cfg.max_step_size,
+                  "a finite number in (0, inf)", "s")
+        if not (math.isfinite(cfg.accuracy) and 0 < cfg.accuracy <= 1):
+            _fail("Scenario", "simulator_config.accuracy", cfg.accuracy,
+                  "a finite number in (0, 1]")
+        if "start_time" in fields and cfg.start_time != 0:
+            _fail("Scenario", "simulator_config.start_time", cfg.start_time,
+                  "[0, 0] s (the builders set the initial state and start the reference and "
+                  "the disturbances at t = 0)")
+        if "target_realtime_rate" in fields and not (
+                math.isfinite(cfg.target_realtime_rate) and cfg.target_realtime_rate >= 0):
+            _fail("Scenario", "simulator_config.target_realtime_rate",
+                  cfg.target_realtime_rate, "a finite number in [0, inf) (0: as fast as "
+                  "possible)")
+        for name in fields:  # any other float field of the installed Drake's config
+            value = getattr(cfg, name)
+            if isinstance(value, float) and not math.isfinite(value):
+                _fail("Scenario", f"simulator_config.{name}", value, "a finite number")
 
     def __eq__(self, other):  # SimulatorConfig (pybind11) has no value equality
         if not isinstance(other, Scenario):
@@ -635,16 +823,65 @@ def _is_dataclass_type(tp) -> bool:
     return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
+_FIELD_TYPES: dict = {}
+
+
 def _field_types(cls) -> dict:
-    return typing.get_type_hints(cls)
+    """The resolved type hints of ``cls`` (cached; every construction validates)."""
+    if cls not in _FIELD_TYPES:
+        _FIELD_TYPES[cls] = typing.get_type_hints(cls)
+    return _FIELD_TYPES[cls]
+
+
+#: A number spelt as a YAML string for a float field: YAML 1.1 reads ``1e-05``, ``1E+3``,
+#: ``.5e2`` or ``+1e300`` (no dot, or no exponent sign) as strings.
+_NUMBER_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
+def _check_yaml_scalar(where: str, value, expected) -> None:
+    """Raise ValueError naming ``where`` unless Drake's loader reads ``value`` faithfully
+    as ``expected`` (float, int, bool or str).
+
+    A float field also takes a string that looks like a number and parses to a finite
+    float (Drake's loader converts it with ``float()``); an int field takes an integral
+    float (``3.0``; Drake stores 3). Non-finite numbers (``.inf``, ``'1e400'``, ``'nan'``)
+    are refused: every float parameter must be finite.
+    """
+    name = expected.__name__
+    if expected is float and isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            number = None
+        if number is not None and not math.isfinite(number):
+            raise ValueError(f"{where} = {_short_repr(value)} in YAML is invalid: expected a "
+                             f"finite float (it reads as {number!r})")
+        if number is not None and _NUMBER_TEXT.fullmatch(value.strip()):
+            return
+    elif expected in (float, int) and isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"{where} = {value!r} in YAML is invalid: expected a finite "
+                             f"{name}")
+        if expected is float or value.is_integer():
+            return
+        raise ValueError(f"{where} = {value!r} in YAML is invalid: expected an int (an "
+                         "integral number)")
+    ok = isinstance(value, expected) and not (expected is not bool and isinstance(value, bool))
+    if expected is float and isinstance(value, int) and not isinstance(value, bool):
+        ok = True
+    if not ok:
+        raise ValueError(f"{where} = {_short_repr(value)} in YAML has the wrong type: "
+                         f"expected {name}")
 
 
 def _check_keys(cls, data, path: str) -> None:
-    """Reject unknown keys with their full path, before Drake's loader sees them."""
+    """Reject unknown keys and values of the wrong type with their full path, before
+    Drake's loader sees them."""
     if data is None:
         return
     if not isinstance(data, dict):
-        raise ValueError(f"{path or cls.__name__} must be a mapping of fields, got {data!r}")
+        raise ValueError(f"{path or cls.__name__} must be a mapping of fields, got "
+                         f"{_short_repr(data)}")
     hints = _field_types(cls)
     for key, value in data.items():
         where = f"{path}.{key}" if path else key
@@ -652,22 +889,24 @@ def _check_keys(cls, data, path: str) -> None:
             raise ValueError(f"unknown key '{where}' in YAML: allowed keys of {cls.__name__} "
                              f"are {', '.join(sorted(hints))}")
         expected = hints[key]
+        if (_is_dataclass_type(expected) or expected is SimulatorConfig) and value is None:
+            raise ValueError(f"{where} = null in YAML is invalid: expected a mapping of "
+                             f"{expected.__name__} fields (or leave the key out)")
         if _is_dataclass_type(expected):
             _check_keys(expected, value, where)
         elif expected in (float, int, bool, str):
-            ok = isinstance(value, expected) and not (expected is not bool and
-                                                       isinstance(value, bool))
-            if expected is float and isinstance(value, int) and not isinstance(value, bool):
-                ok = True
-            if not ok:
-                raise ValueError(f"{where} = {value!r} in YAML has the wrong type: expected "
-                                 f"{expected.__name__}")
-        elif hints[key] is SimulatorConfig and isinstance(value, dict):
-            allowed = [f for f in dir(SimulatorConfig()) if not f.startswith("_")]
-            for sub in value:
-                if sub not in allowed:
+            _check_yaml_scalar(where, value, expected)
+        elif expected is SimulatorConfig:
+            if not isinstance(value, dict):
+                raise ValueError(f"{where} must be a mapping of fields, got "
+                                 f"{_short_repr(value)}")
+            types = {f.name: f.type for f in SimulatorConfig.__fields__}
+            for sub, sub_value in value.items():
+                if sub not in types:
                     raise ValueError(f"unknown key '{where}.{sub}' in YAML: allowed keys of "
-                                     f"SimulatorConfig are {', '.join(sorted(allowed))}")
+                                     f"SimulatorConfig are {', '.join(sorted(types))}")
+                if types[sub] in (float, int, bool, str):
+                    _check_yaml_scalar(f"{where}.{sub}", sub_value, types[sub])
 
 
 _MUTABLE_TWINS: dict = {}
@@ -767,11 +1006,10 @@ def replace_path(obj, dotted_key: str, value):
         if dataclasses.is_dataclass(current):
             return dataclasses.replace(obj, **{head: replace_path(current, rest, value)})
         if isinstance(current, SimulatorConfig):
-            cfg = SimulatorConfig(**{k: getattr(current, k) for k in (
-                "integration_scheme", "max_step_size", "accuracy", "use_error_control",
-                "start_time", "target_realtime_rate", "publish_every_time_step")})
-            if not hasattr(cfg, rest):
-                raise ValueError(f"unknown key '{dotted_key}' in SimulatorConfig")
+            cfg = copy_simulator_config(current)
+            if rest not in simulator_config_fields():
+                raise ValueError(f"unknown key '{dotted_key}' in SimulatorConfig: allowed keys "
+                                 f"are {', '.join(simulator_config_fields())}")
             try:
                 setattr(cfg, rest, value)
             except TypeError as err:

@@ -48,28 +48,34 @@ FIGURES = {
     "observer": FigureSpec(
         "fig3_observer.png", "Fig. 3",
         (("descent-moon", "pdtrc", "d1"), ("descent-moon", "pdtrc", "d2")),
-        "PdT observer, d vs d_hat under d1 and d2 (Moon, PdTRC, reduced plant)"),
+        "PdT observer under d1 and d2 (Moon, PdTRC, reduced plant): d vs d_hat, and "
+        "d_hat - d against the 0.04 N m claim after T_o and the R-6 bound"),
     "descent-d1": FigureSpec(
         "fig4_5_descent_d1.png", "Figs. 4-5",
         _grid(("descent-moon", "descent-mars"), THREE, "d1"),
-        "descent under d1: force and velocity errors of PdTRC, FF-PID, OF-MPC"),
+        "descent under d1 (reduced plant), PdTRC, FF-PID, OF-MPC: F - F_r, and |F - F_r|, "
+        "|v - v_r| on log axes against the 20 N claim"),
     "descent-d2": FigureSpec(
         "fig6_7_descent_d2.png", "Figs. 6-7",
         _grid(("descent-moon", "descent-mars"), THREE, "d2"),
-        "descent under d2: force and velocity errors of PdTRC, FF-PID, OF-MPC"),
+        "descent under d2 (reduced plant), PdTRC, FF-PID, OF-MPC: F - F_r, and |F - F_r|, "
+        "|v - v_r| on log axes against the claims 20 N, 1 N and 3e-3 m/s after T_p"),
     "landing": FigureSpec(
         "fig8_9_landing.png", "Figs. 8-9",
         _grid(("mission-moon", "mission-mars"), ("pdtrc", "ofmpc"), None),
-        "h = 1 m drop through touchdown (full rig): force error and velocities"),
+        "h = 1 m drop through touchdown (full rig), PdTRC and OF-MPC, zoomed on the landing: "
+        "F_p - F_s against the 30 N claim, drum-side and load velocities"),
     "buffer-test": FigureSpec(
         "fig11_buffer_test.png", "Fig. 11",
         _grid(("buffer-test-moon", "buffer-test-mars"), THREE, None),
-        "tray buffer test with assumed experiment non-idealities: force error"),
+        "tray buffer test with assumed experiment non-idealities: F_p - F_s against the "
+        "claims PdTRC <= 25 N and OF-MPC > 30 N"),
     "rejection": FigureSpec(
         "fig12_rejection.png", "Fig. 12",
         _grid(("rejection-moon",), THREE, None) + (("descent-moon", "pdtrc", "irregular"),),
-        "constant-force hold under an irregular 20 N peak force; observer panel from the "
-        "Moon descent with the same disturbance"),
+        "constant-force hold under the irregular 20 N peak load force d_load: F_p - F_s "
+        "against the 3 N claim (FF-PID, OF-MPC zoomed); observer error from the Moon "
+        "descent with the same force against 2 N"),
 }
 
 
@@ -133,8 +139,7 @@ class Claim:
     note: str = ""
 
     def as_dict(self):
-        ours = self.ours if (isinstance(self.ours, float) and math.isfinite(self.ours)) \
-            else (None if isinstance(self.ours, float) else self.ours)
+        ours = _json_safe(self.ours)
         return {"figure": self.figure, "paper": self.paper, "claim": self.claim,
                 "metric": self.metric, "ours": ours, "unit": self.unit,
                 "holds": "yes" if self.holds else "no", "note": self.note}
@@ -224,94 +229,134 @@ def figure_claims(name: str, metrics: dict, configs: dict) -> list:
 
 
 def _plot_figure(name: str, results: dict, configs: dict):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """The PNG of figure ``name`` (an ``SgoFigure``, drawn without pyplot): the paper's
+    controller names, its claims as labelled bands, T_o / T_p / touchdown / touchdown +
+    T_d as labelled event lines, landing panels zoomed on the landing."""
+    from sgo_drake.analysis.landing_metrics import find_touchdown
+    from sgo_drake.plotting import (CLAIMS, DESCENT_CLAIMS, claim_band, controller_label,
+                                    controller_style, descent_events, descent_panels,
+                                    finish_landing_axes, fit_y, landing_window, legend,
+                                    plot_landing_force_error, subplots)
 
     spec = FIGURES[name]
     any_config = configs[spec.runs[0]]
-    T_p, T_o = any_config.params.descent.T_p, any_config.params.observer.T_o
+    params = any_config.params
+    T_p, T_o, T_d = params.descent.T_p, params.observer.T_o, params.landing.T_d
 
-    def finish(fig, axes):
-        for ax in axes.flat:
-            ax.grid(True, alpha=0.3)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(loc="upper right", fontsize=7)
-        for ax in axes[-1]:
-            ax.set_xlabel("t [s]")
-        fig.suptitle(textwrap.fill(f"{spec.paper}: {spec.caption}", 100), fontsize=10)
+    def runs(scenario, controllers, disturbance):
+        return [(controller_label(c), controller_style(c), results[(scenario, c, disturbance)])
+                for c in controllers]
+
+    def finish(fig):
+        fig.suptitle(textwrap.fill(f"{spec.paper}: {spec.caption}", 110), fontsize=10)
         return fig
 
     if name == "observer":
-        fig, axes = plt.subplots(2, 2, figsize=(10, 5.5), sharex=True, constrained_layout=True,
-                                 squeeze=False)
+        from sgo_drake.systems.disturbances import max_rate
+        from sgo_drake.systems.pdt_observer import residual_radius
+
+        fig, axes = subplots(2, 2, figsize=(11, 6), sharex=True, squeeze=False)
+        bound, label = CLAIMS["observer"]
         for j, key in enumerate(spec.runs):
             r = results[key]
-            axes[0, j].plot(r.t, r["d_total"], lw=1.2, label="d")
-            axes[0, j].plot(r.t, r["d_hat"], lw=1.0, ls="--", label="d_hat")
-            axes[0, j].set_title(f"{key[2]}, Moon, PdTRC", fontsize=9)
-            axes[1, j].plot(r.t, r["observer_error"], lw=1.0)
-            for s in (1, -1):
-                axes[1, j].axhline(0.04 * s, color="r", lw=0.6, ls=":")
-            axes[1, j].axvline(T_o, color="k", lw=0.6, ls=":")
-            axes[1, j].set_ylim(-0.1, 0.1)
+            top, err = axes[0, j], axes[1, j]
+            top.plot(r.t, r["d_total"], lw=1.4, color="k", label="d (true)")
+            top.plot(r.t, r["d_hat"], lw=1.1, ls="--", color="C3", label="d_hat (PdT observer)")
+            top.set_title(f"{key[2]}, Moon, PdTRC", fontsize=9)
+            err.plot(r.t, r["observer_error"], lw=1.2, color="C0", label="d_hat - d")
+            claim_band(err, bound, label, T_o, float(r.t[-1]))
+            pred = residual_radius(configs[key].params.observer, max_rate(key[2]))
+            claim_band(err, pred, f"R-6 bound: {pred:.4f} N m", T_o, float(r.t[-1]),
+                       color="0.45", ls=":", shade=False, text_below=True)
+            err.set_ylim(-2.5 * bound, 2.5 * bound)
+            for i, ax in enumerate((top, err)):
+                descent_events(ax, T_o, None, text=i == 0)
+                ax.grid(True, alpha=0.3)
+                legend(ax, loc="upper right")
+            err.set_xlabel("t [s]")
         axes[0, 0].set_ylabel("disturbance [N m]")
         axes[1, 0].set_ylabel("d_hat - d [N m]")
-        return finish(fig, axes)
+        return finish(fig)
     if name in ("descent-d1", "descent-d2"):
         kind = "d1" if name == "descent-d1" else "d2"
-        fig, axes = plt.subplots(2, 2, figsize=(10, 5.5), sharex="col", constrained_layout=True,
-                                 squeeze=False)
+        claims = DESCENT_CLAIMS if kind == "d2" else ("descent_force",)
+        fig, axes = subplots(3, 2, figsize=(12, 8.5), sharex="col", squeeze=False)
         for j, scen in enumerate(("descent-moon", "descent-mars")):
-            for c in THREE:
-                r = results[(scen, c, kind)]
-                axes[0, j].plot(r.t, r["force_error"], lw=1.0, label=c)
-                axes[1, j].plot(r.t, r["velocity_error"], lw=1.0, label=c)
+            descent_panels(axes[0, j], axes[1, j], axes[2, j], runs(scen, THREE, kind),
+                           T_p=T_p, T_o=T_o, claims=claims)
             axes[0, j].set_title(f"{TARGETS[scen.split('-')[1]]}, {kind}", fontsize=9)
-            for i in range(2):
-                axes[i, j].axvline(T_p, color="k", lw=0.6, ls=":")
-        axes[0, 0].set_ylabel("F - F_r [N]")
-        axes[1, 0].set_ylabel("velocity error [m/s]")
-        return finish(fig, axes)
+            axes[2, j].set_xlabel("t [s]")
+        return finish(fig)
     if name == "landing":
-        fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex="col", constrained_layout=True,
-                                 squeeze=False)
+        fig, axes = subplots(3, 2, figsize=(12, 8.5), sharex="col", squeeze=False)
         for j, scen in enumerate(("mission-moon", "mission-mars")):
-            for c in ("pdtrc", "ofmpc"):
-                r = results[(scen, c, None)]
-                axes[0, j].plot(r.t, r["F_p"] - r["F_s"], lw=1.0, label=c)
-                axes[1, j].plot(r.t, r["x1_dot"], lw=1.0, label=c)
-                axes[2, j].plot(r.t, r["x2_dot"], lw=1.0, label=c)
-            axes[0, j].set_title(f"{TARGETS[scen.split('-')[1]]}, drop from h = 1 m", fontsize=9)
-        axes[0, 0].set_ylabel("F_p - F_s [N]")
+            rs = runs(scen, ("pdtrc", "ofmpc"), None)
+            t_td = min(find_touchdown(r) for _, _, r in rs)
+            window = landing_window(t_td, T_d, max(float(r.t[-1]) for _, _, r in rs))
+            plot_landing_force_error(axes[0, j], rs, touchdown_time=t_td, window=window)
+            for label, style, r in rs:
+                axes[1, j].plot(r.t, r["x1_dot"], label=label, **style)
+                axes[2, j].plot(r.t, r["x2_dot"], label=label, **style)
+            finish_landing_axes(axes[:, j], window, t_td, T_d, xlabel=False)
+            axes[2, j].set_xlabel(f"t [s], zoomed on the landing (run 0 to "
+                                  f"{float(rs[0][2].t[-1]):g} s; descent before touchdown)")
+            axes[0, j].set_title(f"{TARGETS[scen.split('-')[1]]}, drop from h = 1 m, "
+                                 f"touchdown at {t_td:.4g} s", fontsize=9)
+            legend(axes[0, j], loc="lower right")
         axes[1, 0].set_ylabel("x1_dot (drum side) [m/s]")
         axes[2, 0].set_ylabel("x2_dot (load) [m/s]")
-        return finish(fig, axes)
+        return finish(fig)
     if name == "buffer-test":
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), constrained_layout=True, squeeze=False)
+        fig, axes = subplots(1, 2, figsize=(12, 4.2), squeeze=False)
         for j, scen in enumerate(("buffer-test-moon", "buffer-test-mars")):
-            for c in THREE:
-                r = results[(scen, c, None)]
-                axes[0, j].plot(r.t, r["F_p"] - r["F_s"], lw=1.0, label=c)
-            axes[0, j].set_title(f"{TARGETS[scen.split('-')[2]]}, F_s = "
-                                 f"{float(results[(scen, 'pdtrc', None)]['F_s'][0]):.2f} N",
-                                 fontsize=9)
-        axes[0, 0].set_ylabel("F_p - F_s [N]")
-        return finish(fig, axes)
+            ax = axes[0, j]
+            rs = runs(scen, THREE, None)
+            t_td = find_touchdown(rs[0][2])
+            window = landing_window(t_td, T_d, float(rs[0][2].t[-1]))
+            bound, label = CLAIMS["buffer_ofmpc"]
+            claim_band(ax, bound, label, shade=False, ls=":")
+            bound, label = CLAIMS["buffer_pdtrc"]
+            claim_band(ax, bound, label, text_below=True)
+            plot_landing_force_error(ax, rs, touchdown_time=t_td, claims=(), window=window)
+            finish_landing_axes([ax], window, t_td, T_d)
+            ax.set_title(f"{TARGETS[scen.split('-')[2]]}, F_s = "
+                         f"{float(rs[0][2]['F_s'][0]):.2f} N", fontsize=9)
+            legend(ax, loc="lower right")
+        return finish(fig)
     if name == "rejection":
-        fig, axes = plt.subplots(2, 1, figsize=(8, 6), constrained_layout=True, squeeze=False)
-        for c in THREE:
-            r = results[("rejection-moon", c, None)]
-            axes[0, 0].plot(r.t, r["F_p"] - r["F_s"], lw=1.0, label=c)
-        axes[0, 0].set_ylabel("F_p - F_s [N]")
-        axes[0, 0].set_title("rejection-moon, irregular force on the load", fontsize=9)
-        r = results[("descent-moon", "pdtrc", "irregular")]
-        axes[1, 0].plot(r.t, r["d_total"], lw=1.2, label="d (drum-torque equivalent)")
-        axes[1, 0].plot(r.t, r["d_hat"], lw=1.0, ls="--", label="d_hat")
-        axes[1, 0].set_ylabel("disturbance [N m]")
-        axes[1, 0].set_title("observer: descent-moon, PdTRC, irregular", fontsize=9)
-        return finish(fig, axes)
+        fig, axes = subplots(2, 2, figsize=(12, 7), squeeze=False)
+        rs = runs("rejection-moon", THREE, None)
+        r0 = rs[0][2]
+        load, force, zoom, obs = axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]
+        load.plot(r0.t, r0["d_load"], lw=1.2, color="k", label="d_load (seeded, 20 N peak)")
+        load.set_ylabel("load force d_load [N]")
+        load.set_title("rejection-moon: the irregular force on the load", fontsize=9)
+        bound, label = CLAIMS["rejection_others"]
+        claim_band(force, bound, label, shade=False, ls=":", color="0.4", text_below=True)
+        bound, label = CLAIMS["rejection_pdtrc"]
+        claim_band(force, bound, label, text_below=True)
+        plot_landing_force_error(force, rs, claims=(), peak=(rs[0][0],))
+        force.set_title("rejection-moon: F_p - F_s, PdTRC, FF-PID, OF-MPC", fontsize=9)
+        plot_landing_force_error(zoom, rs[1:], claims=(), peak=True)
+        zoom.set_title("FF-PID and OF-MPC, zoomed (PdTRC off this scale)", fontsize=9)
+        for ax in (load, force, zoom):
+            ax.set_xlim(float(r0.t[0]), float(r0.t[-1]))
+            ax.set_xlabel("t [s]")
+        fit_y(zoom, float(r0.t[0]), float(r0.t[-1]))
+        key = ("descent-moon", "pdtrc", "irregular")
+        r, rad = results[key], configs[key].params.rig.r
+        obs.plot(r.t, r["observer_error"] / rad, lw=1.2, color="C0", label="(d_hat - d) / r")
+        bound, label = CLAIMS["rejection_observer"]
+        claim_band(obs, bound, label, T_o, float(r.t[-1]))
+        obs.set_ylim(-1.6 * bound, 1.6 * bound)
+        descent_events(obs, T_o, None)
+        obs.set_ylabel("observer error, force units [N]")
+        obs.set_xlabel("t [s]")
+        obs.set_title("observer: descent-moon, PdTRC, the same irregular force", fontsize=9)
+        for ax in axes.flat:
+            ax.grid(True, alpha=0.3)
+            legend(ax, loc="lower right" if ax is force else "upper right")
+        return finish(fig)
     raise ValueError(f"figure {name!r} is unknown")
 
 
@@ -340,11 +385,10 @@ def summary_markdown(claims: list, wall_time: float, n_runs: int, jobs: int) -> 
 
 
 def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if hasattr(value, "item"):
-        return _json_safe(value.item())
-    return value
+    """The package's JSON convention (:func:`sgo_drake.output.json_value`)."""
+    from sgo_drake.output import json_value
+
+    return json_value(value)
 
 
 def default_jobs() -> int:
@@ -432,36 +476,5 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
 # Drawing
 
 
-class GraphvizMissingError(RuntimeError):
-    """Graphviz's ``dot`` is not on PATH."""
-
-
-GRAPHVIZ_HINT = ("Graphviz's `dot` program was not found on PATH: install Graphviz "
-                 "(`apt-get install graphviz`, `brew install graphviz`, or your package "
-                 "manager) and retry")
-
-
-def draw_diagram(config, out_file, max_depth: int = 1) -> Path:
-    """Render the built closed loop of ``config`` to SVG at ``out_file`` (atomically)."""
-    from sgo_drake.scenarios import build
-
-    dot = shutil.which("dot")
-    if dot is None:
-        raise GraphvizMissingError(GRAPHVIZ_HINT)
-    closed_loop = build(config)
-    text = closed_loop.diagram.GetGraphvizString(max_depth=max_depth)
-    proc = subprocess.run([dot, "-Tsvg"], input=text.encode(), capture_output=True,
-                          check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f"dot -Tsvg failed: {proc.stderr.decode(errors='replace').strip()}")
-    out = Path(out_file)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.tmp-", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(proc.stdout)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+# Moved to sgo_drake.drawing (SVG, PNG or PDF by the extension); re-exported here.
+from sgo_drake.drawing import GRAPHVIZ_HINT, GraphvizMissingError, draw_diagram  # noqa: E402,F401

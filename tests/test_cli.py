@@ -30,6 +30,11 @@ def test_simulate_writes_the_four_files(tmp_path):
     assert len(rows) == 1 + 201  # 1 ms logging over 0.2 s, both ends included
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["metrics"]["force_error_max_after_Tp"] < 1.0
+    # wall-clock numbers are not results: a block of their own, not among the metrics
+    assert set(metrics["wall_clock"]) == {"wall_time_s", "realtime_factor"}
+    assert metrics["wall_clock"]["wall_time_s"] > 0
+    for key in ("wall_time_s", "realtime_factor"):
+        assert key not in metrics["metrics"] and key not in metrics["run"]
     config = load_yaml(RunConfig, filename=out / "params.yaml")
     assert config.scenario.disturbance.kind == "d2" and config.scenario.t_final == 0.2
     assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -125,8 +130,52 @@ def test_compare_runs_three_controllers_and_writes_table(tmp_path):
     assert set(data["metrics"]) == {"pdtrc", "ffpid", "ofmpc"}
     assert data["metrics"]["ofmpc"]["qp_failures"] == 0
     assert "qp_failures" not in data["metrics"]["pdtrc"]
+    # machine-dependent counters live in their own block and section
+    for name in ("pdtrc", "ffpid", "ofmpc"):
+        assert not {"qp_slow_solves", "wall_time_s", "realtime_factor",
+                    "qp_solve_time_max_s"} & set(data["metrics"][name])
+        assert data["wall_clock"][name]["wall_time_s"] > 0
+    assert data["wall_clock"]["ofmpc"]["qp_slow_solves"] >= 0
+    assert "qp_slow_solves" not in data["wall_clock"]["pdtrc"]
     table = (out / "comparison.md").read_text()
     assert "| force_error_max_after_Tp | N |" in table
+    results, wall = table.split("## wall clock (machine-dependent)")
+    assert "qp_slow_solves" not in results and "wall_time_s" not in results
+    assert "| qp_slow_solves | - | - | - |" in wall and "| wall_time_s | s |" in wall
+    assert "| PdTRC | FF-PID | OF-MPC |" in results
+
+
+def test_compare_landing_is_phase_aware(tmp_path):
+    """landing-moon: the scenario's own disturbance (none, not the descent's d2), the
+    landing metrics in the table (no row of only dashes), the landing plot."""
+    out = tmp_path / "cmp"
+    assert main(["compare", "landing-moon", "--t-final", "0.3", "--out", str(out)]) == 0
+    data = json.loads((out / "comparison.json").read_text())
+    assert data["disturbance"] == "none" and data["phase"] == "landing"
+    m = data["metrics"]["pdtrc"]
+    assert m["force_error_at_touchdown_instant"] == pytest.approx(473.4, abs=0.5)
+    assert m["landing_force_error_max"] < m["force_error_at_touchdown_instant"]
+    table = (out / "comparison.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| ")][1:]
+    assert rows
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")][2:]
+        assert cells and any(c != "-" for c in cells), row
+    for key in ("landing_force_error_max", "force_error_at_touchdown_instant",
+                "max_compression", "touchdown_time", "meets_specs_after_Td",
+                "settling_time_force"):
+        assert f"| {key} |" in table
+    assert "force_error_max_after_Tp" not in table and "T_p" not in table
+    # t_final 0.3 s < T_d: the after-T_d metrics have no value and are named, not dashed
+    assert "landing_force_error_max_after_Td (the run ends before touchdown + T_d)" in table
+    assert (out / "comparison.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_compare_help_says_the_disturbance_default_is_the_scenarios(capsys):
+    with pytest.raises(SystemExit):
+        main(["compare", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "default: the scenario's default: d2, the paper's Figs. 6-7, for descent" in text
 
 
 def test_set_accepts_scientific_notation_without_a_dot():
@@ -151,6 +200,10 @@ def test_simulate_landing_and_mission_write_the_rig_signals(tmp_path, scenario):
     metrics = json.loads((out / "metrics.json").read_text())["metrics"]
     if scenario == "mission-moon":
         assert metrics["touchdown_time"] == pytest.approx(1.1066, abs=1e-3)
+        # touchdown falls between log samples: no sample at the instant to report
+        assert metrics["force_error_at_touchdown_instant"] is None
+    else:  # a landing run starts at touchdown; PdTRC's law (29) gives u_max there
+        assert metrics["force_error_at_touchdown_instant"] > 400.0
     assert metrics["stroke_exceeded"] is False
 
 
@@ -177,6 +230,22 @@ def test_linearize_writes_matrices_margins_and_bode(tmp_path):
         assert key in loop.files
 
 
+def test_linearize_margins_json_writes_inf_as_a_string_and_undefined_as_null(tmp_path):
+    from sgo_drake.output import from_json_value
+
+    out = tmp_path / "lin"
+    assert main(["linearize", "descent-moon", "--out", str(out)]) == 0
+    text = (out / "margins.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    margins = json.loads(text)
+    assert margins["gain_margin_db"] == "inf"  # PdTRC descent: no phase crossover
+    assert from_json_value(margins["gain_margin_db"]) == float("inf")
+    assert margins["phase_crossover_rad_s"] is None  # undefined: no crossover to locate
+    assert isinstance(margins["phase_margin_deg"], float)
+    assert "inf/-inf" in margins["info"]["encoding"] and "null" in margins["info"]["encoding"]
+    assert '"inf"' in margins["info"]["definitions"]["gain_margin_db"]
+
+
 def test_linearize_mission_says_to_fix_the_phase(tmp_path, capsys):
     assert main(["linearize", "mission-moon", "--out", str(tmp_path / "x")]) == 2
     assert "phase fixed on an input" in capsys.readouterr().err
@@ -193,7 +262,8 @@ def test_linearize_landing_at_its_rest_and_the_mission_with_its_phase_fixed(tmp_
     a = json.loads((land / "margins.json").read_text())
     b = json.loads((mission / "margins.json").read_text())
     assert a["info"]["phase"] == "landing" and b["info"]["phase"] == "landing"
-    assert a["phase_margin_deg"] is None  # |L| < 1 everywhere: no gain crossover
+    assert a["phase_margin_deg"] == "inf"  # |L| < 1 everywhere: no gain crossover
+    assert a["gain_crossover_rad_s"] is None
     assert a["gain_margin_db"] == pytest.approx(b["gain_margin_db"], rel=1e-9)
     closed = LinearModel.from_npz(land / "closed_loop.npz")
     assert closed.input_names == ["tau_in", "u_in", "d", "d_load"]

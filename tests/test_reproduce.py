@@ -13,6 +13,9 @@ from sgo_drake.scenarios import RunConfig
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
+#: matplotlib's backend setting (unresolved) before any test of this module ran.
+_BACKEND_BEFORE = dict.__getitem__(__import__("matplotlib").rcParams, "backend")
+
 
 @pytest.fixture(scope="module")
 def observer_out(tmp_path_factory):
@@ -51,9 +54,19 @@ def test_reproduce_observer_claims_hold_with_our_numbers(observer_out):
         assert r["holds"] == "yes" and r["figure"] == "observer" and r["paper"] == "Fig. 3"
         assert "0.04" in r["claim"]
     assert set(summary["runs"]) == {"descent-moon-pdtrc-d1", "descent-moon-pdtrc-d2"}
+    for run in summary["runs"].values():  # results only: no wall-clock numbers
+        assert "wall_time_s" not in run and "realtime_factor" not in run
     md = (observer_out / "summary.md").read_text()
     assert "| claim |" in md and "| ours |" in md and "| holds |" in md
     assert md.count("| yes |") == 2 and "0.02961" in md and "0.03934" in md
+
+
+def test_reproduce_leaves_pyplot_and_the_backend_alone(observer_out):
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    assert dict.__getitem__(matplotlib.rcParams, "backend") == _BACKEND_BEFORE
+    assert plt.get_fignums() == []
 
 
 def test_reproduce_refuses_non_empty_out_without_force(observer_out, capsys):

@@ -1,4 +1,4 @@
-"""Figure-level numbers of a landing or mission run (paper Figs. 8-9, model-notes section 4)."""
+"""Figure-level numbers of a landing or mission run (paper Figs. 8-9, docs/model.md section 4.4)."""
 
 from __future__ import annotations
 
@@ -52,6 +52,24 @@ def _speed_at(result, t0: float) -> float:
     return float(abs(v[k] + acc * (t0 - t[k])))
 
 
+#: Two logged times closer than this [s] are the same instant (the touchdown sample).
+INSTANT_TOLERANCE = 1e-12
+
+
+def touchdown_masks(t: np.ndarray, touchdown_time: float):
+    """(before, at, after): boolean masks of the samples before, at and after touchdown.
+
+    ``at`` is the sample logged at the touchdown instant itself (within
+    :data:`INSTANT_TOLERANCE`; the first sample of a landing run, none in a mission run,
+    where touchdown falls between log samples); ``after`` the samples strictly later, the
+    ones every "after touchdown" metric counts. The plots use the same masks.
+    """
+    t = np.asarray(t)
+    after = t > touchdown_time + INSTANT_TOLERANCE
+    before = t < touchdown_time - INSTANT_TOLERANCE
+    return before, ~(before | after), after
+
+
 def _time_where(t: np.ndarray, mask: np.ndarray) -> float:
     dt = np.diff(t, append=t[-1])
     return float(np.sum(dt[mask]))
@@ -62,11 +80,19 @@ def landing_metrics(result, params: SgoParams, touchdown_time: float | None = No
 
     "After touchdown" means the samples at ``t > touchdown_time`` (strictly: at the
     touchdown instant itself the support has not begun to push). ``touchdown_time``
-    defaults to :func:`find_touchdown`.
+    defaults to :func:`find_touchdown`. The sample logged at the touchdown instant (the
+    first sample of a landing run) is reported on its own, as
+    ``force_error_at_touchdown_instant``: with no valve lag, the PdT PAM law (eq. 29,
+    direct feedthrough) sees the load at ``x2 = 0`` moving at the touchdown speed, where
+    neither the support nor the law's nominal ``Fbar_g`` pushes yet, and commands
+    ``u_max`` for that one instant (473 N on the Moon); the next instant the support
+    damper carries the load and the law drops to about 3.5 bar.
 
     Keys: ``touchdown_time`` (s), ``touchdown_speed`` (m/s, ``|x2_dot|`` there),
     ``max_compression`` (m, max ``-x2``), ``landing_force_error_max`` (N, max
-    ``|F_p - F_s|`` after touchdown), ``landing_force_error_max_after_Td`` (N, after
+    ``|F_p - F_s|`` after touchdown), ``force_error_at_touchdown_instant`` (N,
+    ``|F_p - F_s|`` of the sample at the touchdown instant; nan when no sample falls on it,
+    as in a mission run), ``landing_force_error_max_after_Td`` (N, after
     touchdown + ``T_d``), ``landing_velocity_max_after_Td`` (m/s, max of ``|x1_dot|``,
     ``|x2_dot|`` after touchdown + ``T_d``), ``pressure_saturated_s`` (s, ``u_command`` at
     ``u_min`` or ``u_max``), ``torque_saturated_s`` (s, ``tau_command`` at or beyond
@@ -89,8 +115,8 @@ def landing_metrics(result, params: SgoParams, touchdown_time: float | None = No
     F_s = operating_point(params, _a_r(result, params)).F_s
     lim, pam, specs = params.limits, params.pam, params.specs
     T_d = params.landing.T_d
-    post = t > t_td + 1e-12
-    late = t >= t_td + T_d - 1e-12
+    _, at, post = touchdown_masks(t, t_td)
+    late = t >= t_td + T_d - INSTANT_TOLERANCE
     force_error = result["F_p"] - F_s
     speed = np.maximum(np.abs(result["x1_dot"]), np.abs(result["x2_dot"]))
     if "x_p" in result:
@@ -102,6 +128,7 @@ def landing_metrics(result, params: SgoParams, touchdown_time: float | None = No
     m["max_compression"] = float(max(np.max(compression), 0.0)) if compression.size else \
         float("nan")
     m["landing_force_error_max"] = _max_abs(force_error[post])
+    m["force_error_at_touchdown_instant"] = _max_abs(force_error[at])
     m["landing_force_error_max_after_Td"] = _max_abs(force_error[late])
     m["landing_velocity_max_after_Td"] = float(np.max(speed[late])) if np.any(late) else \
         float("nan")

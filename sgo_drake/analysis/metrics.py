@@ -38,19 +38,44 @@ def time_at_limits(result, name: str, lo: float, hi: float) -> float:
     return float(np.sum(dt[(command < lo) | (command > hi)]))
 
 
-def qp_metrics(result) -> dict:
-    """QP failures, slow solves and solve times of an MPC run (empty for other controllers).
+#: Suffixes of the QP signals: the descent (or landing-run) MPC, and a mission's landing MPC.
+QP_SIGNAL_SUFFIXES = ("", "_landing")
 
-    The counters are cumulative signals; solve times are sampled at the log period.
+
+def qp_metrics(result) -> dict:
+    """QP failures of an MPC run (``qp_failures``, and ``qp_failures_landing`` for a
+    mission's landing MPC; cumulative signals); empty for other controllers. The
+    wall-clock QP numbers are in :func:`wall_clock_metrics`."""
+    return {f"qp_failures{sfx}": int(result[f"qp_failures{sfx}"][-1])
+            for sfx in QP_SIGNAL_SUFFIXES if f"qp_failures{sfx}" in result}
+
+
+#: Keys of :func:`wall_clock_metrics`: measured by the machine's clock, so they change from
+#: machine to machine and run to run. They are not results of the model; files keep them
+#: in a separate ``wall_clock`` block, tables in a separate section.
+WALL_CLOCK_KEYS = ("wall_time_s", "realtime_factor") + tuple(
+    f"{key}{sfx}" for sfx in QP_SIGNAL_SUFFIXES
+    for key in ("qp_slow_solves", "qp_solve_time_median_s", "qp_solve_time_max_s"))
+
+
+def wall_clock_metrics(result) -> dict:
+    """Machine-dependent numbers of a run: ``wall_time_s``, ``realtime_factor`` and, for an
+    MPC run, ``qp_slow_solves`` (QP solves slower than the control period by wall clock)
+    and ``qp_solve_time_median_s``, ``qp_solve_time_max_s`` (sampled at the log period;
+    with the suffix ``_landing`` for a mission's landing MPC).
     """
-    if "qp_failures" not in result:
-        return {}
-    times = result["qp_solve_time"]
-    times = times[times > 0]
-    return {"qp_failures": int(result["qp_failures"][-1]),
-            "qp_slow_solves": int(result["qp_slow_solves"][-1]),
-            "qp_solve_time_median_s": float(np.median(times)) if times.size else float("nan"),
-            "qp_solve_time_max_s": float(np.max(times)) if times.size else float("nan")}
+    m = {"wall_time_s": float(result.info["wall_time_s"]),
+         "realtime_factor": float(result.info["realtime_factor"])}
+    for sfx in QP_SIGNAL_SUFFIXES:
+        if f"qp_slow_solves{sfx}" not in result:
+            continue
+        times = result[f"qp_solve_time{sfx}"]
+        times = times[times > 0]
+        m[f"qp_slow_solves{sfx}"] = int(result[f"qp_slow_solves{sfx}"][-1])
+        m[f"qp_solve_time_median_s{sfx}"] = float(np.median(times)) if times.size else \
+            float("nan")
+        m[f"qp_solve_time_max_s{sfx}"] = float(np.max(times)) if times.size else float("nan")
+    return m
 
 
 def descent_metrics(result, params: SgoParams,
@@ -61,7 +86,8 @@ def descent_metrics(result, params: SgoParams,
     ``force_error_max_after_Tp`` (N), ``velocity_error_max_after_Tp`` (m/s),
     ``omega_error_max_after_Tp`` (rad/s), ``settling_time_force`` (s, tolerance
     ``force_tolerance``), ``torque_saturated_s`` (s), ``omega_error_sign_changes_after_Tp``,
-    ``tau_total_variation`` (N m), ``wall_time_s``, ``realtime_factor``.
+    ``tau_total_variation`` (N m), ``qp_failures`` (MPC runs). The machine-dependent
+    numbers (wall time, QP solve times) are :func:`wall_clock_metrics`.
     """
     T_o, T_p = params.observer.T_o, params.descent.T_p
     t = result.t
@@ -80,6 +106,4 @@ def descent_metrics(result, params: SgoParams,
     m["omega_error_sign_changes_after_Tp"] = sign_changes(result["omega_error"][after_Tp])
     m["tau_total_variation"] = float(np.sum(np.abs(np.diff(result["tau"]))))
     m.update(qp_metrics(result))
-    m["wall_time_s"] = float(result.info["wall_time_s"])
-    m["realtime_factor"] = float(result.info["realtime_factor"])
     return m

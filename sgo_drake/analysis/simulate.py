@@ -11,7 +11,10 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
+from sgo_drake.analysis.progress import ProgressLine, wants_progress
+from sgo_drake.analysis.watchdog import RunBudget, Watchdog, WatchdogStop
 from sgo_drake.diagrams.signals import SIGNAL_UNITS
+from sgo_drake.params import copy_simulator_config
 
 
 class SimulationError(RuntimeError):
@@ -89,27 +92,64 @@ def _derived_signals(signals: dict, closed_loop) -> None:
         signals["observer_error"] = signals["d_hat"] - signals["d_total"]
 
 
-def copy_simulator_config(config: SimulatorConfig) -> SimulatorConfig:
-    return SimulatorConfig(
-        integration_scheme=config.integration_scheme, max_step_size=config.max_step_size,
-        accuracy=config.accuracy, use_error_control=config.use_error_control,
-        start_time=config.start_time, target_realtime_rate=config.target_realtime_rate,
-        publish_every_time_step=config.publish_every_time_step)
+def _descent_touchdown_guard(closed_loop):
+    """For a descent-only loop, ``fn(root_context)`` that ends the run when the load reaches
+    the support (x2 < 0): the descent diagram has no landing laws (and the reduced plant no
+    support), so what follows is a run past its scenario, not a result."""
+    if closed_loop.phase != "descent":
+        return None
+    plant = closed_loop.plant
+    body = plant.load if plant.variant == "full" else plant.motor_drum  # x2 = x1 if rigid
+
+    scenario = closed_loop.scenario
+    t_ideal = math.sqrt(2.0 * scenario.h / scenario.a_r)  # touchdown of a drop at a_r
+
+    def stop_when(root_context):
+        x2 = body.GetMyContextFromRoot(root_context).get_continuous_state_vector()[0]
+        if not x2 < 0.0:
+            return None
+        t = root_context.get_time()
+        if t < 0.5 * t_ideal:
+            return (f"the run diverged: the load reached the landing support at t = {t:.4g} "
+                    f"s, long before the touchdown of a drop from h = {scenario.h:g} m at a_r "
+                    f"({t_ideal:.4g} s)")
+        return (f"the load reached the landing support at t = {t:.4g} s in a descent-only "
+                "run (the descent diagram has no landing laws): end the run before touchdown "
+                "(t_final) or simulate the mission scenario")
+
+    return stop_when
 
 
 def simulate(closed_loop, t_final: float | None = None,
-             config: SimulatorConfig | None = None) -> SimulationResult:
+             config: SimulatorConfig | None = None, progress=None,
+             budget: RunBudget | None = None, allow_long: bool = False) -> SimulationResult:
     """Simulate ``closed_loop`` (a builder's ``ClosedLoop``) from its initial state.
 
     ``t_final`` and ``config`` default to the scenario's. The context's accuracy is set to
-    the config's, so witness functions are isolated to it. Raises SimulationError if the
-    integrator fails or a signal becomes non-finite.
+    the config's, so witness functions are isolated to it.
+
+    ``progress``: a line on stderr for runs longer than about 2 s of wall time (``None``:
+    only when stderr is a terminal; ``True``: always; ``False``: never; or a
+    :class:`ProgressLine` of your own), driven by ``Simulator.set_monitor``.
+
+    ``budget`` (default :class:`RunBudget`'s): a watchdog stops the run on a non-finite
+    state, a stall (no step completed for ``stall_s``, or steps below a floor), or past the
+    wall-clock or step budget, with a one-line reason. A ``t_final`` whose expected wall time
+    exceeds the budget is refused before running (ValueError) unless ``allow_long``.
+
+    Raises SimulationError if the integrator fails, the watchdog stops the run, or a signal
+    becomes non-finite.
     """
     scenario = closed_loop.scenario
     t_final = scenario.t_final if t_final is None else t_final
     config = copy_simulator_config(scenario.simulator_config if config is None else config)
-    if not t_final > 0:
+    budget = RunBudget() if budget is None else budget
+    if not isinstance(budget, RunBudget):
+        raise TypeError(f"budget = {budget!r} is invalid: expected a RunBudget")
+    if isinstance(t_final, bool) or not isinstance(t_final, (int, float)) or \
+            not math.isfinite(t_final) or not t_final > 0:
         raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
+    budget.check_t_final(t_final, allow_long)
     diagram = closed_loop.diagram
     context = diagram.CreateDefaultContext()
     seed = closed_loop.params.sensors.noise_seed
@@ -118,13 +158,29 @@ def simulate(closed_loop, t_final: float | None = None,
     simulator = Simulator(diagram, context)
     ApplySimulatorConfig(config, simulator)
     context.SetAccuracy(config.accuracy)
+    line = None
+    if isinstance(progress, ProgressLine):
+        line = progress
+    elif wants_progress(progress):
+        line = ProgressLine(t_final, label=f"sgo-drake ({closed_loop.phase})",
+                            t_start=context.get_time())
+    watchdog = Watchdog(diagram, budget, t_final=t_final, then=line,
+                        stop_when=_descent_touchdown_guard(closed_loop))
+    simulator.set_monitor(watchdog.monitor)
     start = time.perf_counter()
     try:
-        simulator.Initialize()
-        simulator.AdvanceTo(t_final)
-    except RuntimeError as err:
-        raise SimulationError(f"simulation failed at t = {context.get_time():.6g} s: {err}",
-                              context.get_time()) from err
+        with watchdog:
+            simulator.Initialize()
+            simulator.AdvanceTo(t_final)
+    except (RuntimeError, WatchdogStop) as err:
+        t_now = context.get_time()
+        reason = watchdog.reason or f"simulation failed at t = {t_now:.6g} s: {err}"
+        raise SimulationError(reason, t_now) from None
+    finally:
+        if line is not None:
+            line.finish()
+    if watchdog.reason is not None:
+        raise SimulationError(watchdog.reason, context.get_time())
     wall = time.perf_counter() - start
     log = closed_loop.logger.FindLog(context)
     t = np.array(log.sample_times())
