@@ -52,6 +52,10 @@ _EXPORTS = {
     "build_mission": "sgo_drake.diagrams.mission",
     "build_plant_diagram": "sgo_drake.diagrams.plant",
     "register_descent_controller": "sgo_drake.diagrams.controllers",
+    "ControllerInputs": "sgo_drake.diagrams.controllers",
+    "ControllerPorts": "sgo_drake.diagrams.controllers",
+    "LandingControllerInputs": "sgo_drake.diagrams.landing",
+    "LandingControllerPorts": "sgo_drake.diagrams.landing",
     "register_landing_controller": "sgo_drake.diagrams.landing",
     # simulation and metrics
     "simulate": "sgo_drake.analysis.simulate",
@@ -69,6 +73,8 @@ _EXPORTS = {
     "margins": "sgo_drake.analysis.frequency",
     "analyse_loop": "sgo_drake.analysis.frequency",
     "bode": "sgo_drake.analysis.frequency",
+    "bode_figure": "sgo_drake.analysis.frequency",
+    "loop_comparison_figure": "sgo_drake.analysis.frequency",
     "linearize_phase": "sgo_drake.analysis.landing_linear",
     "analyse_phase_loop": "sgo_drake.analysis.landing_linear",
     "landing_rest_point": "sgo_drake.analysis.landing_linear",
@@ -102,11 +108,15 @@ _EXPORTS = {
 __all__ = ["__version__", *_EXPORTS]
 
 
+#: Public names whose defining module spells them differently.
+_RENAMED = {"loop_comparison_figure": "comparison_figure"}
+
+
 def __getattr__(name: str):
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'sgo_drake' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
+    value = getattr(importlib.import_module(module), _RENAMED.get(name, name))
     globals()[name] = value  # later lookups skip this hook
     return value
 

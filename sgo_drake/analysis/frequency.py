@@ -44,7 +44,7 @@ from sgo_drake.analysis.linear import (LinearModel, _plant_value, build_analysis
                                        linearize_plant, loop_transfer_model,
                                        ofmpc_sampled_data_model, snapshot)
 from sgo_drake.output import JSON_ENCODING, dumps_json
-from sgo_drake.plotting import plt, save_figure  # Agg backend (files only)
+from sgo_drake.plotting import controller_label, plt, save_figure  # bare Figures
 
 __all__ = ["LoopAnalysis", "analyse_loop", "bode", "bode_figure", "comparison_figure",
            "crossing_from_below", "default_frequencies", "frequency_response", "margins",
@@ -344,11 +344,13 @@ def bode_figure(freq, responses: dict, title: str = "", margins: dict | None = N
 
     ``responses``: label -> complex samples at ``freq``, or label -> ``(freq_i, H_i)``
     (e.g. one loop transfer per controller). ``margins`` (from :func:`margins`) marks the
-    crossovers. Returns a matplotlib Figure (Agg backend).
+    crossovers. Controller ids in the labels show as the paper's names (PdTRC, FF-PID,
+    OF-MPC). Returns a matplotlib Figure (no pyplot, no backend change).
     """
     fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True,
                                      constrained_layout=True)
     for label, w, H in _curves(freq, responses):
+        label = controller_label(label)
         mag, ph = bode(w, H)
         line, = ax_m.semilogx(w, mag, lw=1.3, label=label)
         ax_p.semilogx(w, ph, lw=1.3, color=line.get_color(), label=label)
@@ -385,6 +387,7 @@ def comparison_figure(analyses: dict, title: str = ""):
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), constrained_layout=True)
     (a_l, a_s), (a_p, a_d) = axes
     for label, an in analyses.items():
+        label = controller_label(label)
         w = an.freq
         mag, ph = bode(w, an.L)
         line, = a_l.semilogx(w, mag, lw=1.3, label=label)
@@ -424,6 +427,7 @@ def pole_zero_figure(models: dict, title: str = "", input="d", output="force_err
     fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
     markers = ("x", "+", "1", "2", "3", "4")
     for k, (label, model) in enumerate(models.items()):
+        label = controller_label(label)
         poles = model.s_poles()
         try:
             z = model.zeros(output if output in model.output_names else 0,

@@ -1,0 +1,50 @@
+"""The flat public API: every name in ``sgo_drake.__all__`` resolves, ``import sgo_drake``
+imports neither pydrake nor matplotlib, and ``sgo-drake --version`` reports the versions."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import sgo_drake
+
+
+def test_every_public_name_resolves_to_the_object_of_its_module():
+    import importlib
+
+    for name in sgo_drake.__all__:
+        value = getattr(sgo_drake, name)
+        if name == "__version__":
+            continue
+        module = importlib.import_module(sgo_drake._EXPORTS[name])
+        assert value is getattr(module, sgo_drake._RENAMED.get(name, name)), name
+
+
+def test_an_unknown_name_is_an_attribute_error():
+    import pytest
+
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        sgo_drake.nope  # noqa: B018
+
+
+def test_importing_the_package_is_light():
+    code = ("import sys, sgo_drake; heavy = [m for m in ('pydrake', 'matplotlib', 'scipy') "
+            "if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "[]"
+
+
+def test_the_package_is_typed():
+    from importlib import resources
+
+    assert resources.files("sgo_drake").joinpath("py.typed").is_file()
+
+
+def test_version_flag_names_the_package_drake_and_python():
+    from importlib import metadata
+
+    out = subprocess.run([sys.executable, "-m", "sgo_drake.cli", "--version"],
+                         capture_output=True, text=True, check=True).stdout.strip()
+    assert out == (f"sgo-drake {sgo_drake.__version__} (drake {metadata.version('drake')}, "
+                   f"Python {sys.version.split()[0]})")
