@@ -83,7 +83,8 @@ _EXPORTS = {
     "descent_figure": "sgo_drake.plotting",
     "landing_figure": "sgo_drake.plotting",
     "comparison_figure": "sgo_drake.plotting",
-    "reproduce": "sgo_drake.reproduce",
+    "reproduce": "sgo_drake.reproduction",
+    "draw_diagram": "sgo_drake.drawing",
     # the LeafSystems
     "MotorDrum": "sgo_drake.systems.motor_drum",
     "PneumaticMuscle": "sgo_drake.systems.pneumatic_muscle",

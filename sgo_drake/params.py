@@ -955,26 +955,187 @@ def _from_twin(cls, twin):
     return cls(**kwargs)
 
 
-def load_yaml(cls, *, data: str | None = None, filename=None, defaults=None):
+#: Bounds of a YAML parameter input (a ``params.yaml`` is about 4 KiB, 400 YAML events and
+#: 5 levels deep): larger or deeper input is refused before Drake's loader sees it.
+MAX_YAML_BYTES = 1 << 20
+MAX_YAML_EVENTS = 20_000
+MAX_YAML_DEPTH = 32
+
+
+class YamlInputError(ValueError):
+    """YAML input that is refused before it is loaded: unreadable, too large, not valid
+    YAML, or using aliases, anchors or tags. ``reason`` is the message without its source."""
+
+    def __init__(self, source: str, reason: str, message: str | None = None):
+        self.source, self.reason = source, reason
+        super().__init__(message or f"{source}: {reason}")
+
+
+def _mark_text(mark) -> str:
+    return f"line {mark.line + 1}, column {mark.column + 1}"
+
+
+def read_yaml_text(filename) -> str:
+    """The text of the YAML file ``filename``, read without trusting it.
+
+    Raises :class:`YamlInputError` (a ValueError) naming the file for a missing or
+    unreadable file, a folder, more than :data:`MAX_YAML_BYTES` bytes or text that is not
+    UTF-8. At most that many bytes (+1) are read: a device or pipe cannot make it read on.
+    """
+    import os
+
+    source = os.fspath(filename)
+    if os.path.isdir(source):
+        raise YamlInputError(source, "is a folder, not a YAML file")
+    try:
+        with open(source, "rb") as fh:
+            raw = fh.read(MAX_YAML_BYTES + 1)
+    except OSError as err:
+        raise YamlInputError(source, f"cannot be read: {err.strerror or err}") from None
+    if len(raw) > MAX_YAML_BYTES:
+        raise YamlInputError(source, f"is larger than {MAX_YAML_BYTES} bytes (1 MiB), the "
+                             "limit of a parameter file (a params.yaml is about 4 KiB)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise YamlInputError(source, f"is not UTF-8 text: byte 0x{raw[err.start]:02x} at "
+                             f"offset {err.start} (a parameter file is YAML text)") from None
+
+
+def check_yaml_text(text: str, source: str = "YAML text") -> None:
+    """Refuse YAML ``text`` that could be expensive or ambiguous to load, before loading.
+
+    The text is parsed into events only (libyaml's parser where PyYAML has it; nothing is
+    constructed): a syntax error, aliases and anchors (``&a``, ``*a``: a few hundred
+    bytes of nested aliases expand to gigabytes, the "billion laughs"), tags (``!!python/
+    object``, ``!foo``), a key given twice in one mapping (YAML keeps the last silently),
+    more than :data:`MAX_YAML_EVENTS` events or more than
+    :data:`MAX_YAML_DEPTH` nesting levels raise :class:`YamlInputError` naming ``source``
+    and the line and column.
+    """
+    import yaml
+
+    if not isinstance(text, str):
+        raise ParameterTypeError(f"YAML data = {_short_repr(text)} is invalid: expected a "
+                                 f"str, got {type(text).__name__}")
+    if len(text) > MAX_YAML_BYTES:
+        raise YamlInputError(source, f"is larger than {MAX_YAML_BYTES} characters (1 MiB), "
+                             "the limit of a parameter file")
+    loader = getattr(yaml, "CSafeLoader", None) or yaml.SafeLoader
+    depth = events = 0
+    stack = []  # per open collection: [is_mapping, next node is a key, keys seen]
+    try:
+        for event in yaml.parse(text, Loader=loader):
+            events += 1
+            where = _mark_text(event.start_mark)
+            if isinstance(event, yaml.NodeEvent) and stack and stack[-1][0]:
+                parent = stack[-1]
+                if parent[1] and isinstance(event, yaml.ScalarEvent):
+                    if event.value in parent[2]:
+                        raise YamlInputError(source, f"has the key {event.value!r} twice in "
+                                             f"one mapping at {where}")
+                    parent[2].add(event.value)
+                parent[1] = not parent[1]
+            if isinstance(event, yaml.AliasEvent):
+                raise YamlInputError(source, f"YAML aliases are not allowed in parameter "
+                                     f"files: alias *{event.anchor} at {where}")
+            if getattr(event, "anchor", None) is not None:
+                raise YamlInputError(source, f"YAML aliases are not allowed in parameter "
+                                     f"files: anchor &{event.anchor} at {where}")
+            if getattr(event, "tag", None) is not None:
+                tag = event.tag.replace("tag:yaml.org,2002:", "!!")
+                raise YamlInputError(source, f"YAML tags are not allowed in parameter files: "
+                                     f"{_short_repr(tag, 60)} at {where}")
+            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                stack.append([isinstance(event, yaml.MappingStartEvent), True, set()])
+                depth += 1
+                if depth > MAX_YAML_DEPTH:
+                    raise YamlInputError(source, f"is nested more than {MAX_YAML_DEPTH} "
+                                         f"levels deep at {where}")
+            elif isinstance(event, yaml.CollectionEndEvent):
+                stack.pop()
+                depth -= 1
+            if events > MAX_YAML_EVENTS:
+                raise YamlInputError(source, f"has more than {MAX_YAML_EVENTS} YAML nodes "
+                                     f"(at {where}; a params.yaml has about 400)")
+    except yaml.YAMLError as err:
+        raise YamlInputError(source, f"is not valid YAML: {_yaml_error_text(err)}") from None
+
+
+def _yaml_error_text(err) -> str:
+    """PyYAML's error on one line: the problem, where, and the context it was in."""
+    import yaml
+
+    if not isinstance(err, yaml.MarkedYAMLError):
+        return " ".join(str(err).split())
+    text = err.problem or "syntax error"
+    if err.problem_mark is not None:
+        text += f" at {_mark_text(err.problem_mark)}"
+    if err.context:
+        text += f" ({err.context}"
+        if err.context_mark is not None:
+            text += f" at {_mark_text(err.context_mark)}"
+        text += ")"
+    return text
+
+
+def parse_yaml(text: str, source: str = "YAML text"):
+    """The raw data (dicts, lists, scalars) of YAML ``text`` after :func:`check_yaml_text`.
+
+    Root-level keys starting with ``_`` are kept (Drake's loader drops them silently), so
+    that :func:`load_yaml` reports them as unknown keys.
+    """
+    import yaml
+    from pydrake.common.yaml import yaml_load
+
+    check_yaml_text(text, source)
+    if not text.strip():
+        return None  # Drake's loader takes data="" for no data
+    try:
+        return yaml_load(data=text, private=True)
+    except (ArithmeticError, LookupError, RecursionError, TypeError, ValueError,
+            yaml.YAMLError) as err:
+        raise YamlInputError(source, f"cannot be loaded as YAML: {_yaml_error_text(err)}"
+                             ) from None
+
+
+def load_yaml(cls, *, data: str | None = None, filename=None, defaults=None,
+              source: str | None = None):
     """Load an instance of the frozen dataclass ``cls`` from YAML text or a file.
 
     Fields missing from the YAML keep ``defaults`` (or the class defaults). Unknown keys and
     values of the wrong type or range raise ``ValueError`` naming the field.
+
+    The input is bounded and checked before it is loaded (:func:`read_yaml_text`,
+    :func:`check_yaml_text`): at most 1 MiB, valid YAML, no aliases, anchors or tags, not
+    empty; these raise :class:`YamlInputError` (a ValueError). Every error about a file
+    starts with its name (or ``source``, which names ``data`` for messages).
     """
-    from pydrake.common.yaml import yaml_load, yaml_load_typed
+    from pydrake.common.yaml import yaml_load_typed
 
     if (data is None) == (filename is None):
         raise ValueError("load_yaml needs exactly one of data= or filename=")
-    raw = yaml_load(data=data, filename=None if filename is None else str(filename))
-    _check_keys(cls, raw, "")
-    base = defaults if defaults is not None else cls()
+    if source is None and filename is not None:
+        source = str(filename)
+    text = read_yaml_text(filename) if filename is not None else data
+    where = source or "YAML text"
+    raw = parse_yaml(text, where)
+    if raw is None:
+        raise YamlInputError(where, f"is empty: expected a mapping of {cls.__name__} fields")
     try:
-        twin = yaml_load_typed(schema=_mutable_twin(cls), data=data,
-                               filename=None if filename is None else str(filename),
-                               defaults=_to_twin(base))
-    except (RuntimeError, TypeError, ValueError) as err:  # Drake's own type errors
-        raise ValueError(f"YAML does not match {cls.__name__}: {err}") from err
-    return _from_twin(cls, twin)
+        _check_keys(cls, raw, "")
+        base = defaults if defaults is not None else cls()
+        try:
+            twin = yaml_load_typed(schema=_mutable_twin(cls), data=text,
+                                   defaults=_to_twin(base))
+        except (RuntimeError, TypeError, ValueError) as err:  # Drake's own type errors
+            raise ValueError(f"YAML does not match {cls.__name__}: {err}") from err
+        return _from_twin(cls, twin)
+    except ValueError as err:
+        if source is None:
+            raise
+        kind = ParameterTypeError if isinstance(err, ParameterTypeError) else ValueError
+        raise kind(f"{source}: {err}") from err
 
 
 def dump_yaml(obj) -> str:

@@ -6,7 +6,7 @@ the figures (``pyplot.get_fignums()`` stays empty, there is nothing to close) an
 ``fig.savefig`` renders with the Agg canvas. Jupyter displays an ``SgoFigure`` as a PNG
 (``_repr_png_``), with or without the inline backend.
 
-The conventions, shared with :mod:`sgo_drake.reproduce` and ``sgo-drake compare``:
+The conventions, shared with :mod:`sgo_drake.reproduction` and ``sgo-drake compare``:
 
 - controllers carry the paper's names (:data:`CONTROLLER_LABELS`) and fixed styles
   (:data:`CONTROLLER_STYLES`: colour and dash, so traces that overlap stay apart);

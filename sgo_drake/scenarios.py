@@ -12,8 +12,9 @@ import math
 import re
 from dataclasses import dataclass, field, replace
 
-from sgo_drake.params import (DisturbanceParams, Scenario, SgoParams, check_choice, dump_yaml,
-                              load_yaml)
+from sgo_drake.params import (DisturbanceParams, ParameterTypeError, Scenario, SgoParams,
+                              YamlInputError, check_choice, dump_yaml, load_yaml, parse_yaml,
+                              read_yaml_text)
 
 
 @dataclass(frozen=True)
@@ -158,29 +159,157 @@ def _full_key(key: str) -> str:
     return key
 
 
-def apply_override(config: RunConfig, assignment: str) -> RunConfig:
-    """``config`` with one ``KEY=VALUE`` applied (the value is read as YAML)."""
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+
+
+def _parse_override(assignment: str) -> tuple:
+    """(full dotted key, YAML text of the nested assignment) of one ``KEY=VALUE``.
+
+    Raises ValueError naming ``--set`` for a missing ``=``, a KEY that is not a dotted name,
+    a value with a control character (a newline would add keys of its own), or
+    ``scenario_name`` (the SCENARIO argument, never a parameter).
+    """
+    if not isinstance(assignment, str):
+        raise ParameterTypeError(f"--set {assignment!r} is invalid: expected a KEY=VALUE "
+                                 f"str, got {type(assignment).__name__}")
+    shown = _short(assignment)
     key, sep, value = assignment.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise ValueError(f"--set {assignment!r} is invalid: expected KEY=VALUE, "
+        raise ValueError(f"--set {shown} is invalid: expected KEY=VALUE, "
                          "e.g. rig.m_l=50 or scenario.t_final=0.5")
+    if not _KEY.fullmatch(key):
+        raise ValueError(f"--set {shown} is invalid: KEY must be a dotted name of a "
+                         "parameter, e.g. rig.m_l, descent.k or scenario.t_final")
+    if any(ord(c) < 32 or ord(c) == 127 for c in value):
+        raise ValueError(f"--set {shown} is invalid: VALUE must be one line of YAML (it "
+                         "holds a newline or another control character)")
+    full = _full_key(key)
+    if full.split(".")[0] == "scenario_name":
+        raise ValueError(f"--set {shown} is invalid: scenario_name cannot be set; it is the "
+                         "SCENARIO argument")
     value = value.strip()
     if re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value):
         value = repr(float(value))  # YAML 1.1 reads 1e-4 (no dot) as a string
-    return load_yaml(RunConfig, data=_nested_yaml(_full_key(key), value or "''"),
-                     defaults=config)
+    return full, _nested_yaml(full, value or "''")
+
+
+def _short(text, limit: int = 120) -> str:
+    shown = repr(text)
+    return shown if len(shown) <= limit else shown[:limit - 4] + "...'"
+
+
+def override_sets(assignment: str, dotted_key: str) -> bool:
+    """Whether the ``KEY=VALUE`` ``assignment`` sets the parameter at the full dotted
+    key ``dotted_key`` (e.g. ``"scenario.disturbance.kind"``), in any spelling: directly,
+    or inside a mapping value (``scenario.disturbance={kind: d1}``)."""
+    _, text = _parse_override(assignment)
+    source = f"--set {_short(assignment)}"
+    try:
+        node = parse_yaml(text, source)
+    except YamlInputError as err:
+        raise _override_yaml_error(source, err) from None
+    for part in dotted_key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def apply_override(config: RunConfig, assignment: str) -> RunConfig:
+    """``config`` with one ``KEY=VALUE`` applied (the value is read as YAML).
+
+    Raises ValueError naming ``--set`` and the field for a bad key or value (see
+    :func:`_parse_override`; the YAML value has the limits of :func:`load_yaml`).
+    """
+    _, text = _parse_override(assignment)
+    source = f"--set {_short(assignment)}"
+    try:
+        return load_yaml(RunConfig, data=text, defaults=config, source=source)
+    except YamlInputError as err:
+        raise _override_yaml_error(source, err) from None
+
+
+def _override_yaml_error(source: str, err: YamlInputError) -> YamlInputError:
+    """``err`` about the nested YAML of a ``--set``, said of its value: the lines and
+    columns of the nested text are not the user's."""
+    reason = re.sub(r" at line \d+, column \d+", "", err.reason)
+    if reason.split(" ", 1)[0] in ("is", "has", "cannot"):
+        reason = "the value " + reason
+    return YamlInputError(source, reason, f"{source} is invalid: {reason}")
+
+
+def _scenario_for(phase: str, target) -> str | None:
+    """The scenario of ``phase`` whose target is ``target`` and that has no overrides."""
+    for name, spec in SCENARIOS.items():
+        if spec.phase == phase and spec.target == target and not spec.overrides:
+            return name
+    return None
+
+
+def _check_file_identity(name: str, raw, config_file, command: str) -> None:
+    """Refuse a parameter file written for another scenario than ``name``."""
+    if not isinstance(raw, dict):
+        return  # load_yaml says what is wrong with it
+    shown = str(config_file)
+    if "scenario_name" in raw:
+        other = raw["scenario_name"]
+        if other == name:
+            return
+        if isinstance(other, str) and other in SCENARIOS:
+            raise ValueError(
+                f"--config {shown} was written for scenario {other!r}, not {name!r}: run "
+                f"`sgo-drake {command} {other} --config {shown}`, or remove scenario_name "
+                f"from the file to apply its parameters to {name}")
+        raise ValueError(
+            f"--config {shown} has scenario_name = {_short(other, 60)}, which is not a "
+            f"scenario (allowed values are {', '.join(SCENARIOS)}): remove scenario_name "
+            f"from the file to apply its parameters to {name}")
+    scenario = raw.get("scenario")
+    target = scenario.get("target") if isinstance(scenario, dict) else None
+    spec = SCENARIOS[name]
+    if target is not None and target != spec.target:
+        other = _scenario_for(spec.phase, target)
+        hint = (f"run `sgo-drake {command} {other} --config {shown}`, or "
+                if other is not None else "")
+        raise ValueError(
+            f"--config {shown} sets scenario.target = {_short(target, 40)}, but {name!r} "
+            f"is a {spec.target} scenario (and the file has no scenario_name that says it "
+            f"was written for {name}): {hint}remove scenario.target from the file to run "
+            f"{name} with its parameters")
+
+
+#: The options of :func:`resolve_run` and the parameter each of them sets.
+_OPTION_FIELDS = (("controller", "--controller", lambda c: c.controller),
+                  ("plant", "--plant", lambda c: c.plant),
+                  ("pam_law", "--pam-law", lambda c: c.pam_law),
+                  ("disturbance", "--disturbance", lambda c: c.scenario.disturbance.kind),
+                  ("t_final", "--t-final", lambda c: c.scenario.t_final))
 
 
 def resolve_run(name: str, *, controller: str | None = None, plant: str | None = None,
                 disturbance: str | None = None, t_final: float | None = None,
-                config_file=None, overrides=(), pam_law: str | None = None) -> RunConfig:
-    """Defaults of scenario ``name``, then ``config_file``, then options and overrides."""
+                config_file=None, overrides=(), pam_law: str | None = None,
+                command: str = "simulate") -> RunConfig:
+    """Defaults of scenario ``name``, then ``config_file``, then options and overrides.
+
+    ``config_file`` must belong to ``name``: a file whose ``scenario_name`` is another
+    scenario is refused (ValueError naming the file and the command to run instead,
+    ``sgo-drake <command> ...``); a file without ``scenario_name`` is applied to ``name``,
+    unless it sets a ``scenario.target`` other than ``name``'s. An override that sets a
+    parameter given by an option to another value (``controller=ofmpc`` with
+    ``controller="pdtrc"``) is refused; ``scenario_name`` cannot be overridden.
+    """
+    check_choice("scenario", name, SCENARIOS)
+    if isinstance(overrides, str):
+        raise ParameterTypeError(f"overrides = {_short(overrides)} is invalid: expected a "
+                                 "list of KEY=VALUE str, got a str")
     config = default_run(name)
     if config_file is not None:
-        config = load_yaml(RunConfig, filename=config_file, defaults=config)
-        if config.scenario_name != name:
-            config = replace(config, scenario_name=name)
+        source = f"--config {config_file}"
+        text = read_yaml_text_as(config_file, source)
+        _check_file_identity(name, parse_yaml(text, source), config_file, command)
+        config = load_yaml(RunConfig, data=text, defaults=config, source=source)
     if controller is not None:
         config = replace(config, controller=controller)
     if plant is not None:
@@ -193,9 +322,34 @@ def resolve_run(name: str, *, controller: str | None = None, plant: str | None =
     if t_final is not None:
         scenario = replace(scenario, t_final=t_final)
     config = replace(config, scenario=scenario)
+    options = {"controller": controller, "plant": plant, "pam_law": pam_law,
+               "disturbance": disturbance, "t_final": t_final}
     for assignment in overrides:
         config = apply_override(config, assignment)
+        for key, flag, get in _OPTION_FIELDS:
+            if options[key] is not None and get(config) != options[key]:
+                raise ValueError(
+                    f"--set {_short(assignment)} conflicts with {flag} {options[key]}: it "
+                    f"sets {key} to {get(config)!r}; give one of them")
     return config
+
+
+def read_yaml_text_as(filename, source: str) -> str:
+    """:func:`~sgo_drake.params.read_yaml_text` with its errors naming ``source``."""
+    try:
+        return read_yaml_text(filename)
+    except YamlInputError as err:
+        raise YamlInputError(source, err.reason) from None
+
+
+def check_budget(config: RunConfig, allow_long: bool = False, budget=None) -> None:
+    """Refuse (ValueError) ``config``'s ``t_final`` if its expected wall time exceeds the
+    run budget (:class:`~sgo_drake.analysis.watchdog.RunBudget`), unless ``allow_long``;
+    cheap, for before anything is built."""
+    from sgo_drake.analysis.watchdog import RunBudget
+
+    (RunBudget() if budget is None else budget).check_t_final(config.scenario.t_final,
+                                                              allow_long)
 
 
 def landing_pam_law(config: RunConfig) -> str:
@@ -225,8 +379,14 @@ def build(config: RunConfig, log_period: float = 1e-3):
                          log_period=log_period, pam_law=pam_law)
 
 
-def run(config: RunConfig, log_period: float = 1e-3):
+def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False,
+        budget=None, progress=None):
     """Build, simulate and measure ``config``. Returns (result, metrics).
+
+    ``t_final`` is checked against the run budget before anything is built
+    (:func:`check_budget`; ``allow_long`` lifts it); ``budget`` (a ``RunBudget``) and
+    ``allow_long`` go to :func:`~sgo_drake.analysis.simulate.simulate`, and so does
+    ``progress`` (None: a progress line only when stderr is a terminal).
 
     ``metrics`` are results of the model only; the machine-dependent numbers (wall time,
     real-time factor, QP solves slower than the period) are
@@ -236,8 +396,9 @@ def run(config: RunConfig, log_period: float = 1e-3):
     from sgo_drake.analysis.metrics import descent_metrics, qp_metrics
     from sgo_drake.analysis.simulate import simulate
 
+    check_budget(config, allow_long, budget)
     closed_loop = build(config, log_period)
-    result = simulate(closed_loop)
+    result = simulate(closed_loop, budget=budget, allow_long=allow_long, progress=progress)
     phase = SCENARIOS[config.scenario_name].phase
     if phase == "descent":
         metrics = descent_metrics(result, config.params)
@@ -259,7 +420,8 @@ def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float |
       landing, at the rest point) or ``"descent"`` (phase fixed at descent, snapshot at
       ``t_operating``).
 
-    Raises ValueError naming the option for a bad combination, before anything runs.
+    Raises ValueError naming the option for a bad combination, before anything runs;
+    ``t_operating`` must lie in the descent run (:func:`check_operating_time`).
     """
     from sgo_drake.analysis.frequency import analyse_loop
     from sgo_drake.analysis.landing_linear import LANDING_BREAK_SIGNALS, analyse_phase_loop
@@ -285,6 +447,8 @@ def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float |
                  BREAK_SIGNALS if kind == "descent" else LANDING_BREAK_SIGNALS)
     if kind != "descent":
         check_full_plant(config.plant, f"{kind} analysis")
+    if t_operating is not None:
+        check_operating_time(config, t_operating, analysed)
     t_op = (min(DEFAULT_OPERATING_TIME, 0.5 * config.scenario.t_final)
             if t_operating is None else float(t_operating))
     info = {"scenario": config.scenario_name, "controller": config.controller,
@@ -302,6 +466,35 @@ def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float |
         f"t = {t_op:g} s" if analysed == "descent" else
         "landing rest at the static sag (trim)")
     return analysis, info
+
+
+def snapshot_range(config: RunConfig) -> tuple:
+    """(largest descent snapshot time [s], why): the run's ``t_final``, or the touchdown
+    of the drop from ``h`` at ``a_r`` (``sqrt(2 h / a_r)``) if that comes first."""
+    scenario = config.scenario
+    t_final = scenario.t_final
+    touchdown = math.sqrt(2.0 * scenario.h / scenario.a_r)
+    if touchdown < t_final:
+        return touchdown, (f"the descent ends at the touchdown of the drop from h = "
+                           f"{scenario.h:g} m at a_r, t = {touchdown:.4g} s, before "
+                           f"t_final = {t_final:g} s")
+    return t_final, f"a snapshot of the run: t_final = {t_final:g} s"
+
+
+def check_operating_time(config: RunConfig, t_operating, analysed: str = "descent") -> None:
+    """Refuse (ValueError naming ``--at``) a descent snapshot time outside the run:
+    not a finite number in [0, :func:`snapshot_range`], or given for the landing analysis
+    (its operating point is the rest at the static sag, found by trim)."""
+    if analysed != "descent":
+        raise ValueError(f"--at (t_operating) = {t_operating!r} is invalid for the {analysed} "
+                         "analysis: its operating point is the rest at the static sag (trim), "
+                         "not a snapshot; leave --at out")
+    limit, why = snapshot_range(config)
+    ok = (not isinstance(t_operating, bool) and isinstance(t_operating, (int, float))
+          and math.isfinite(t_operating) and 0.0 <= t_operating <= limit)
+    if not ok:
+        raise ValueError(f"--at (t_operating) = {_short(t_operating, 40)} s is invalid: "
+                         f"allowed range is [0, {limit:.4g}] s ({why})")
 
 
 def dump_run_config(config: RunConfig) -> str:
@@ -358,15 +551,20 @@ def compare_disturbance(name: str, disturbance: str | None = None) -> str | None
     return COMPARE_DISTURBANCE.get(SCENARIOS[name].phase)
 
 
-def compare(config: RunConfig, controllers=("pdtrc", "ffpid", "ofmpc")):
+def compare(config: RunConfig, controllers=("pdtrc", "ffpid", "ofmpc"), *,
+            allow_long: bool = False, budget=None, progress=None):
     """Run ``config`` once per controller. Returns ({name: result}, {name: metrics}).
+
+    Each run has its own budget (``budget``, ``allow_long``: see :func:`run`).
 
     The machine-dependent numbers of each run are
     ``analysis.metrics.wall_clock_metrics(results[name])``.
     """
     results, metrics = {}, {}
     for name in controllers:
-        results[name], metrics[name] = run(replace(config, controller=name))
+        results[name], metrics[name] = run(replace(config, controller=name),
+                                           allow_long=allow_long, budget=budget,
+                                           progress=progress)
     return results, metrics
 
 

@@ -81,10 +81,8 @@ def test_draw_force_replaces_the_file_with_a_umask_mode(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["d.png"]
 
 
-def test_reproduce_re_exports_the_drawing_names():
-    import importlib
+def test_the_drawing_names_are_public():
+    import sgo_drake
+    from sgo_drake import drawing
 
-    drawing = importlib.import_module("sgo_drake.drawing")
-    reproduce = importlib.import_module("sgo_drake.reproduce")  # the module, not the function
-    for name in ("draw_diagram", "GraphvizMissingError", "GRAPHVIZ_HINT"):
-        assert getattr(reproduce, name) is getattr(drawing, name)
+    assert sgo_drake.draw_diagram is drawing.draw_diagram

@@ -111,7 +111,7 @@ def test_cli_and_reproduce_json_safe_follow_the_rule():
     import importlib
 
     cli = importlib.import_module("sgo_drake.cli")
-    reproduce = importlib.import_module("sgo_drake.reproduce")  # the module, not the function
+    reproduce = importlib.import_module("sgo_drake.reproduction")  # the module, not the function
     for f in (cli._json_safe, reproduce._json_safe):
         assert f(math.inf) == "inf" and f(-math.inf) == "-inf"
         assert f(math.nan) is None and f(np.float64(1.25)) == 1.25 and f(3) == 3

@@ -88,7 +88,7 @@ def _synthetic(key):
 
 @pytest.fixture(scope="module")
 def figures():
-    import sgo_drake.reproduce as rep
+    import sgo_drake.reproduction as rep
 
     out = {}
     for name, spec in rep.FIGURES.items():
@@ -260,7 +260,7 @@ before = dict.__getitem__(matplotlib.rcParams, "backend")
 from sgo_drake.cli import main
 assert main(["simulate", "descent-moon", "--t-final", "0.06", "--out", r"{tmp_path / 'a'}"]) == 0
 from sgo_drake import plotting
-import sgo_drake.reproduce
+import sgo_drake.reproduction
 import sgo_drake.analysis.frequency
 assert "matplotlib.pyplot" not in sys.modules, "pyplot was imported"
 assert dict.__getitem__(matplotlib.rcParams, "backend") == before

@@ -48,3 +48,16 @@ def test_version_flag_names_the_package_drake_and_python():
                          capture_output=True, text=True, check=True).stdout.strip()
     assert out == (f"sgo-drake {sgo_drake.__version__} (drake {metadata.version('drake')}, "
                    f"Python {sys.version.split()[0]})")
+
+
+def test_importing_every_submodule_leaves_the_public_functions_in_place():
+    """A submodule import binds its name on the package: none may share a public name."""
+    import importlib
+    import pkgutil
+
+    for info in pkgutil.walk_packages(sgo_drake.__path__, "sgo_drake."):
+        importlib.import_module(info.name)
+    assert callable(sgo_drake.reproduce) and callable(sgo_drake.simulate)
+    for name in sgo_drake._EXPORTS:
+        assert not hasattr(getattr(sgo_drake, name), "__path__"), name  # not a module
+        assert type(getattr(sgo_drake, name)).__name__ != "module", name

@@ -8,7 +8,7 @@ import pytest
 
 from sgo_drake.cli import main
 from sgo_drake.params import load_yaml
-from sgo_drake.reproduce import FIGURES
+from sgo_drake.reproduction import FIGURES
 from sgo_drake.scenarios import RunConfig
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -78,7 +78,7 @@ def test_reproduce_refuses_non_empty_out_without_force(observer_out, capsys):
 
 
 def test_reproduce_failed_run_leaves_nothing(tmp_path, monkeypatch):
-    import sgo_drake.reproduce as rep
+    import sgo_drake.reproduction as rep
     from sgo_drake.analysis.simulate import SimulationError
 
     def boom(key, run_dir):
@@ -120,7 +120,7 @@ def test_draw_without_graphviz_exits_2_with_install_hint(tmp_path, monkeypatch, 
 def test_worker_simulation_errors_survive_pickling(monkeypatch):
     import pickle
 
-    import sgo_drake.reproduce as rep
+    import sgo_drake.reproduction as rep
     from sgo_drake.analysis.simulate import SimulationError
 
     def boom(key, run_dir):

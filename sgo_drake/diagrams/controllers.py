@@ -14,7 +14,7 @@ from typing import Callable
 
 from sgo_drake.params import SgoParams
 from sgo_drake.systems.pdt_descent_controller import PdTDescentController
-from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver
+from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_period
 
 
 @dataclass
@@ -62,7 +62,13 @@ def register_descent_controller(name: str):
 
 
 def add_pdt_observer(ci: ControllerInputs, form: str = "descent"):
-    """The PdT disturbance observer (eq. 15) wired to the measurements."""
+    """The PdT disturbance observer (eq. 15) wired to the measurements.
+
+    Raises ValueError if ``ci.sample_period`` (``sensors.sample_period``) is past the
+    sampled observer's stability bound (:func:`~sgo_drake.systems.pdt_observer.
+    check_sample_period`).
+    """
+    check_sample_period(ci.params.observer, ci.sample_period)
     b = ci.builder
     observer = b.AddNamedSystem(
         "pdt_observer", PdTDisturbanceObserver(ci.params.rig, ci.params.observer, form=form,

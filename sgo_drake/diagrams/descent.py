@@ -25,6 +25,7 @@ from sgo_drake.diagrams.plant import (PlantHandles, PlantState, add_plant,
                                       descent_equilibrium, hang_at_1g, set_plant_state)
 from sgo_drake.diagrams.signals import SIGNAL_UNITS, SignalSet, add_signal_logger
 from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
+from sgo_drake.systems._checks import expect_instance
 from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.disturbances import DrumTorqueDisturbance, IrregularForceDisturbance
 from sgo_drake.systems.sensors import FilteredDerivative
@@ -75,6 +76,18 @@ class ClosedLoop:
         return ctx
 
 
+def check_builder_args(owner: str, params, scenario, nominal=None, taps=None,
+                       taps_type=None) -> None:
+    """TypeError naming ``owner`` and the argument unless ``params`` is an SgoParams,
+    ``scenario`` a Scenario, ``nominal`` None or an SgoParams (and ``taps`` None or a
+    ``taps_type``)."""
+    expect_instance(owner, "params", params, SgoParams)
+    expect_instance(owner, "scenario", scenario, Scenario)
+    expect_instance(owner, "nominal", nominal, SgoParams, optional=True)
+    if taps_type is not None:
+        expect_instance(owner, "taps", taps, taps_type, optional=True, expected="Taps")
+
+
 def _noisy(builder, name, port, std, period, size=1):
     """``port`` plus white Gaussian noise of ``std`` held for ``period``; ``port`` if std = 0."""
     if std <= 0:
@@ -92,6 +105,7 @@ def _noisy(builder, name, port, std, period, size=1):
 def check_not_resting(scenario: Scenario, what: str) -> None:
     """Refuse ``scenario.start = 'rest'`` (the landing's rest on the support) for a run that
     starts with the descent."""
+    expect_instance("check_not_resting", "scenario", scenario, Scenario)
     if scenario.start == "rest":
         raise ValueError(f"scenario.start = 'rest' is invalid for a {what} run: allowed values "
                          "are 'equilibrium' and 'hang' ('rest', on the support at the static "
@@ -100,6 +114,7 @@ def check_not_resting(scenario: Scenario, what: str) -> None:
 
 def add_disturbances(builder, scenario: Scenario, t_final: float):
     """Drum-torque (d1, d2) and load-force (irregular) disturbance sources."""
+    expect_instance("add_disturbances", "scenario", scenario, Scenario)
     dist = scenario.disturbance
     drum_kind = dist.kind if dist.kind in ("d1", "d2") else "none"
     drum = builder.AddNamedSystem("drum_disturbance", DrumTorqueDisturbance(drum_kind, dist.scale))
@@ -116,6 +131,7 @@ def add_disturbances(builder, scenario: Scenario, t_final: float):
 
 def add_sensors(builder, params: SgoParams, plant: PlantHandles, period: float, systems: dict):
     """Measured signals (noise, filtered acceleration) as a name -> port dict."""
+    expect_instance("add_sensors", "params", params, SgoParams)
     s = params.sensors
     noise_period = period if period > 0 else 1e-3
     measured = dict(plant.outputs)
@@ -134,6 +150,7 @@ def add_sensors(builder, params: SgoParams, plant: PlantHandles, period: float, 
 
 def add_torque_path(builder, params: SgoParams, tau_command, period: float, systems: dict):
     """Controller torque -> saturation (if on) -> zero-order hold (if period > 0)."""
+    expect_instance("add_torque_path", "params", params, SgoParams)
     tau = tau_command
     if params.sensors.saturate_torque:
         sat = builder.AddNamedSystem("torque_saturation", Saturation(
@@ -161,7 +178,13 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         plant: ``reduced`` (paper eq. 7) or ``full`` (the two-DOF rig).
         nominal: the controllers' model; the true ``params`` if None.
         log_period: sampling period of the logged signals (s).
+
+    Raises TypeError (:class:`~sgo_drake.params.ParameterTypeError`, also a ValueError) for
+    a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
+    the sampled observer's stability bound (``pdtrc``;
+    :func:`~sgo_drake.systems.pdt_observer.max_sample_period`).
     """
+    check_builder_args("build_descent", params, scenario, nominal)
     check_choice("controller", controller, sorted(DESCENT_CONTROLLERS))
     check_not_resting(scenario, "descent")
     nominal = params if nominal is None else nominal

@@ -40,7 +40,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
 from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
-                                        add_torque_path)
+                                        add_torque_path, check_builder_args)
 from sgo_drake.diagrams.plant import PlantHandles, PlantState, add_plant
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
@@ -51,10 +51,14 @@ from sgo_drake.systems.landing_mpc_controller import LandingMpcController
 from sgo_drake.systems.landing_pid_controller import LandingPidController
 from sgo_drake.systems.pdt_landing_pam_controller import (ForceTrackingPamController,
                                                           PdTLandingPamController, static_sag)
-from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver
+from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance
+from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_period
 
 #: PAM laws of the ``pdtrc`` landing controller.
 PAM_LAWS = ("pdt", "force_tracking", "constant")
+
+#: What the builders accept as ``taps`` (besides None).
+TAPS_TYPES = (Taps, type(NO_TAPS))
 
 #: Initial states of a landing run (``build_landing(start=...)``).
 LANDING_STARTS = ("touchdown", "rest")
@@ -127,8 +131,12 @@ def add_load_cell_observer(builder, params: SgoParams, measured: dict, sample_pe
                            name: str = "pdt_observer"):
     """The PdT observer (eq. 15) in its load-cell form, wired to the measurements.
 
-    Its ``tau_applied`` input is left for the builder (the applied torque).
+    Its ``tau_applied`` input is left for the builder (the applied torque). Raises
+    ValueError if ``sample_period`` (``sensors.sample_period``) is past the sampled
+    observer's stability bound.
     """
+    expect_instance("add_load_cell_observer", "params", params, SgoParams)
+    check_sample_period(params.observer, sample_period)
     observer = builder.AddNamedSystem(
         name, PdTDisturbanceObserver(params.rig, params.observer, form="load_cell",
                                      sample_period=sample_period))
@@ -146,6 +154,8 @@ def _connect_states(builder, measured: dict, system) -> None:
 def add_pam_law(builder, params: SgoParams, op: OperatingPoint, measured: dict, pam_law: str,
                 name: str = "pam_law"):
     """The PAM pressure law ``pam_law`` (one of :data:`PAM_LAWS`). Returns (system, logged)."""
+    expect_instance("add_pam_law", "params", params, SgoParams)
+    expect_instance("add_pam_law", "op", op, OperatingPoint, hint=OPERATING_POINT_HINT)
     if pam_law == "pdt":
         law = builder.AddNamedSystem(name, PdTLandingPamController(
             params.rig, params.landing, params.support, params.limits, op,
@@ -297,6 +307,7 @@ def landing_rest_state(params: SgoParams, a_r: float) -> PlantState:
     (the support carries ``M a_r``), ``x1 = x2`` (PAM at ``x_p0``, carrying ``F_s`` at
     ``u0``), all at rest; ``tau = r F_s + tau_w`` holds the drum. With the shifted surface
     (R-14) the PdT law's ``s2`` is 0 there and it commands exactly ``u0``."""
+    expect_instance("landing_rest_state", "params", params, SgoParams)
     rig = params.rig
     op = operating_point(params, a_r)
     x2_star = static_sag(rig, params.support, a_r)
@@ -309,6 +320,8 @@ def add_rig_inputs(builder, params: SgoParams, scenario: Scenario, ph: PlantHand
     """The scenario's disturbances into the rig and the measured signals, through the tap
     points ``d``, ``d_load`` and ``force`` (``taps`` is attached here, before its first
     point). Returns (drum disturbance, load disturbance, measured ports by name)."""
+    expect_instance("add_rig_inputs", "params", params, SgoParams)
+    expect_instance("add_rig_inputs", "scenario", scenario, Scenario)
     taps.attach(builder)
     drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
     drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
@@ -337,6 +350,7 @@ def touchdown_state(params: SgoParams, a_r: float, h: float) -> PlantState:
     """The rig at touchdown after an ideal descent from h: ``x1 = x2 = 0``, both moving down
     at ``sqrt(2 a_r h)``, PAM at ``x_p0`` and ``u0``; ``tau`` the impedance command there
     (``r F_s + (c_r / R) x1_dot + tau_w``, ``d_hat = 0``)."""
+    expect_instance("touchdown_state", "params", params, SgoParams)
     rig = params.rig
     op = operating_point(params, a_r)
     v = touchdown_speed(a_r, h)
@@ -405,7 +419,12 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     Logged: the rig's signals (``x1`` ... ``u``, ``x_p``), ``tau``, ``tau_command``,
     ``u_command``, ``F_ref`` (= ``F_s``), ``phase`` (1), ``d``, ``d_load`` and the
     controller's extras (``d_hat``; ``s2``, ``u_unsaturated`` for the PdT law).
+
+    Raises TypeError (:class:`~sgo_drake.params.ParameterTypeError`, also a ValueError) for
+    a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
+    the sampled observer's stability bound (``pdtrc``).
     """
+    check_builder_args("build_landing", params, scenario, nominal, taps, TAPS_TYPES)
     check_choice("controller", controller, sorted(LANDING_CONTROLLERS))
     check_choice("pam_law", pam_law, PAM_LAWS)
     check_full_plant(plant, "landing")

@@ -36,8 +36,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
                                             add_pdtrc_with_observer)
-from sgo_drake.diagrams.descent import ClosedLoop, add_torque_path, check_not_resting
-from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
+from sgo_drake.diagrams.descent import (ClosedLoop, add_torque_path, check_builder_args,
+                                        check_not_resting)
+from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS, TAPS_TYPES,
                                         LandingControllerInputs, add_hold,
                                         add_landing_probes, add_load_cell_observer,
                                         add_rig_inputs, check_full_plant,
@@ -91,12 +92,18 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     ``tau_landing`` (the two laws' commands before routing), ``u_landing``, ``phase``
     (0 descent, 1 landing); controller extras that both phases log get a ``_landing``
     suffix for the landing one.
+
+    Raises TypeError (:class:`~sgo_drake.params.ParameterTypeError`, also a ValueError) for
+    a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
+    the sampled observer's stability bound (``pdtrc``).
     """
-    if controller not in DESCENT_CONTROLLERS or controller not in LANDING_CONTROLLERS:
-        both = sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
+    check_builder_args("build_mission", params, scenario, nominal, taps, TAPS_TYPES)
+    both = sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
+    if controller not in both:
         raise ValueError(f"controller = {controller!r} is invalid for the mission: allowed "
                          f"values (registered for both phases) are {', '.join(both)}")
     check_choice("pam_law", pam_law, PAM_LAWS)
+    check_choice("share_observer", share_observer, (False, True))
     check_full_plant(plant, "mission")
     if fixed_phase is not None:
         check_choice("fixed_phase", fixed_phase, tuple(FIXED_PHASES))

@@ -29,6 +29,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.params import check_choice, SgoParams
+from sgo_drake.systems._checks import expect_instance
 from sgo_drake.systems.landing_support import LandingSupport
 from sgo_drake.systems.motor_drum import MotorDrum
 from sgo_drake.systems.pneumatic_muscle import PneumaticMuscle
@@ -52,6 +53,8 @@ class PlantHandles:
 
 def add_plant(builder: DiagramBuilder, params: SgoParams, variant: str = "full") -> PlantHandles:
     """Add the rig to ``builder``; inputs are left unconnected for the caller."""
+    expect_instance("add_plant", "builder", builder, DiagramBuilder)
+    expect_instance("add_plant", "params", params, SgoParams)
     check_choice("plant", variant, PLANT_VARIANTS)
     if variant == "reduced":
         drum = builder.AddNamedSystem("motor_drum", MotorDrum(params.rig, "reduced"))
@@ -98,6 +101,7 @@ def add_plant(builder: DiagramBuilder, params: SgoParams, variant: str = "full")
 
 def build_plant_diagram(params: SgoParams, variant: str = "full"):
     """The rig alone as a Diagram, every signal exported by name. Returns (diagram, handles)."""
+    expect_instance("build_plant_diagram", "params", params, SgoParams)
     builder = DiagramBuilder()
     h = add_plant(builder, params, variant)
     for name, port in h.inputs.items():
@@ -133,6 +137,7 @@ def descent_equilibrium(params: SgoParams, a_r: float, h: float) -> PlantState:
     """
     from sgo_drake.params import operating_point
 
+    expect_instance("descent_equilibrium", "params", params, SgoParams)
     op = operating_point(params, a_r)
     rig = params.rig
     tau = rig.r * op.F_s - rig.J_L * a_r / rig.R + rig.drum_weight_torque
@@ -141,6 +146,7 @@ def descent_equilibrium(params: SgoParams, a_r: float, h: float) -> PlantState:
 
 def hang_length(params: SgoParams, u: float) -> float:
     """PAM length x_p at which f_y(x_p, 0, u) = M g (the load's full weight)."""
+    expect_instance("hang_length", "params", params, SgoParams)
     pam, rig = params.pam, params.rig
     a = pam.k21 + pam.k22 * u
     b = pam.k11 + pam.k12 * u
@@ -161,6 +167,7 @@ def hang_length(params: SgoParams, u: float) -> float:
 
 def hang_at_1g(params: SgoParams, h: float, u: float) -> PlantState:
     """Static 1 g hang at pressure u: the PAM stretched to carry M g, torque r M g."""
+    expect_instance("hang_at_1g", "params", params, SgoParams)
     rig = params.rig
     x_p = hang_length(params, u)
     x2 = h
@@ -170,6 +177,8 @@ def hang_at_1g(params: SgoParams, h: float, u: float) -> PlantState:
 
 def set_plant_state(handles: PlantHandles, root_context, state: PlantState) -> None:
     """Write ``state`` into the plant's subsystems inside ``root_context``."""
+    expect_instance("set_plant_state", "handles", handles, PlantHandles)
+    expect_instance("set_plant_state", "state", state, PlantState)
     drum_ctx = handles.motor_drum.GetMyMutableContextFromRoot(root_context)
     drum_ctx.SetContinuousState(np.array([state.x1, state.omega]))
     if handles.variant == "full":

@@ -6,6 +6,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams
+from sgo_drake.systems._checks import expect_instance
 
 
 @TemplateSystem.define("DescentReference_")
@@ -35,6 +36,7 @@ def DescentReference_(T):
         def _construct(self, rig: RigParams = RigParams(), a_r: float = RigParams().g / 6.0,
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
+            expect_instance("DescentReference", "rig", rig, RigParams)
             if isinstance(a_r, bool) or not isinstance(a_r, (int, float)) or \
                     not math.isfinite(a_r) or not 0.0 < a_r < rig.g:
                 raise ValueError(f"DescentReference a_r = {a_r!r} is invalid: allowed range is "

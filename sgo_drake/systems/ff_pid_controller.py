@@ -13,6 +13,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from sgo_drake.params import FfPidParams
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, ObserverParams, RigParams
 from sgo_drake._scalar import clip
+from sgo_drake.systems._checks import expect_instances
 from sgo_drake.systems.pdt_descent_controller import closed_loop_pole
 from sgo_drake.systems.pdt_observer import linear_gain
 
@@ -125,6 +126,11 @@ def FeedforwardPidController_(T):
                        limits: ActuatorLimits = ActuatorLimits(), saturate: bool = True,
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
+            expect_instances("FeedforwardPidController", ("rig", rig, RigParams),
+                             ("descent", descent, DescentControllerParams),
+                             ("ffpid", ffpid, FfPidParams),
+                             ("observer", observer, ObserverParams),
+                             ("limits", limits, ActuatorLimits))
             if not isinstance(saturate, bool):
                 raise ValueError(f"FeedforwardPidController saturate = {saturate!r} is "
                                  f"invalid: allowed values are False, True")

@@ -4,6 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import LandingControllerParams, RigParams
+from sgo_drake.systems._checks import expect_instances
 
 IMPEDANCE_INPUTS = ("x1", "x1_dot", "x2", "x2_dot", "cable_force", "d_hat")
 
@@ -51,12 +52,8 @@ def ImpedanceMotorController_(T):
                        landing: LandingControllerParams = LandingControllerParams(),
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            if not isinstance(rig, RigParams):
-                raise ValueError(f"ImpedanceMotorController rig = {rig!r} is invalid: expected "
-                                 "a RigParams instance")
-            if not isinstance(landing, LandingControllerParams):
-                raise ValueError(f"ImpedanceMotorController landing = {landing!r} is invalid: "
-                                 "expected a LandingControllerParams instance")
+            expect_instances("ImpedanceMotorController", ("rig", rig, RigParams),
+                             ("landing", landing, LandingControllerParams))
             self.rig = rig
             self.landing = landing
             self.x1_port = self.DeclareVectorInputPort("x1", 1)

@@ -20,6 +20,7 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 
 from sgo_drake.params import (ActuatorLimits, LandingOfMpcParams, OperatingPoint, RigParams,
                               SupportParams)
+from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.of_mpc_controller import _ESTIMATE, _SOLVERS, _STATS, MpcLeafSystem
 from sgo_drake.systems.of_mpc_controller import STAT_NAMES  # noqa: F401 (re-exported)
 from sgo_drake.systems.of_mpc_controller import _default_options as _osqp_options
@@ -345,13 +346,10 @@ class LandingMpcController(MpcLeafSystem):
                  solver_options: SolverOptions | None = None):
         super().__init__()
         name = "LandingMpcController"
-        for arg, value, cls in (("rig", rig, RigParams), ("support", support, SupportParams),
-                                ("mpc", mpc, LandingOfMpcParams),
-                                ("limits", limits, ActuatorLimits),
-                                ("operating_point", operating_point, OperatingPoint)):
-            if not isinstance(value, cls):
-                raise ValueError(f"{name} {arg} = {value!r} is invalid: expected a "
-                                 f"{cls.__name__} instance")
+        expect_instances(name, ("rig", rig, RigParams), ("support", support, SupportParams),
+                         ("mpc", mpc, LandingOfMpcParams), ("limits", limits, ActuatorLimits))
+        expect_instance(name, "operating_point", operating_point, OperatingPoint,
+                        hint=OPERATING_POINT_HINT)
         self.rig, self.support, self.mpc, self.limits = rig, support, mpc, limits
         self.operating_point = op = operating_point
         self.rest = rest_point(rig, support, op)

@@ -17,6 +17,7 @@ from sgo_drake._scalar import clip
 from sgo_drake.params import LandingFfPidParams
 from sgo_drake.params import (ActuatorLimits, DescentControllerParams, LandingControllerParams,
                               OperatingPoint, RigParams)
+from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.pdt_descent_controller import closed_loop_pole
 
 
@@ -133,15 +134,13 @@ def LandingPidController_(T):
                        operating_point: OperatingPoint = None, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             name = "LandingPidController"
-            for arg, value, cls in (("rig", rig, RigParams),
-                                    ("landing", landing, LandingControllerParams),
-                                    ("descent", descent, DescentControllerParams),
-                                    ("pid", pid, LandingFfPidParams),
-                                    ("limits", limits, ActuatorLimits),
-                                    ("operating_point", operating_point, OperatingPoint)):
-                if not isinstance(value, cls):
-                    raise ValueError(f"{name} {arg} = {value!r} is invalid: expected a "
-                                     f"{cls.__name__} instance")
+            expect_instances(name, ("rig", rig, RigParams),
+                             ("landing", landing, LandingControllerParams),
+                             ("descent", descent, DescentControllerParams),
+                             ("pid", pid, LandingFfPidParams),
+                             ("limits", limits, ActuatorLimits))
+            expect_instance(name, "operating_point", operating_point, OperatingPoint,
+                            hint=OPERATING_POINT_HINT)
             op = operating_point
             if not math.isfinite(op.K_c) or op.K_c == 0:
                 raise ValueError(f"{name} operating_point.K_c = {op.K_c!r} N/bar is invalid: "

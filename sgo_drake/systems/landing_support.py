@@ -4,6 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import SupportParams
+from sgo_drake.systems._checks import expect_instance
 from sgo_drake._scalar import ite, smax
 
 
@@ -33,9 +34,7 @@ def LandingSupport_(T):
 
         def _construct(self, support: SupportParams = SupportParams(), converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            if not isinstance(support, SupportParams):
-                raise ValueError(f"LandingSupport support = {support!r} is invalid: expected "
-                                 "a SupportParams instance")
+            expect_instance("LandingSupport", "support", support, SupportParams)
             self.support = support
             self.x2_port = self.DeclareVectorInputPort("x2", 1)
             self.x2_dot_port = self.DeclareVectorInputPort("x2_dot", 1)

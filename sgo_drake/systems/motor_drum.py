@@ -4,6 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams
+from sgo_drake.systems._checks import expect_instance
 
 MOTOR_DRUM_VARIANTS = ("full", "reduced")
 
@@ -44,6 +45,7 @@ def MotorDrum_(T):
         def _construct(self, rig: RigParams = RigParams(), variant: str = "full",
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
+            expect_instance("MotorDrum", "rig", rig, RigParams)
             if variant not in MOTOR_DRUM_VARIANTS:
                 raise ValueError(f"MotorDrum variant = {variant!r} is invalid: allowed "
                                  f"values are {', '.join(MOTOR_DRUM_VARIANTS)}")

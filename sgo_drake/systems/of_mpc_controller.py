@@ -20,6 +20,7 @@ from pydrake.systems.framework import LeafSystem
 
 from sgo_drake.params import OfMpcParams
 from sgo_drake.params import ActuatorLimits, RigParams
+from sgo_drake.systems._checks import expect_instances
 
 _SOLVERS = {"clarabel": ClarabelSolver, "osqp": OsqpSolver}
 
@@ -276,6 +277,8 @@ class OutputFeedbackMpcController(MpcLeafSystem):
                  initial_torque: float | None = None,
                  solver_options: SolverOptions | None = None):
         super().__init__()
+        expect_instances("OutputFeedbackMpcController", ("rig", rig, RigParams),
+                         ("mpc", mpc, OfMpcParams), ("limits", limits, ActuatorLimits))
         self.rig = rig
         self.mpc = mpc
         self.limits = limits

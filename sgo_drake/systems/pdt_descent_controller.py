@@ -4,6 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, RigParams
+from sgo_drake.systems._checks import expect_instances
 from sgo_drake._scalar import clip, ite, sign, smax
 
 
@@ -70,6 +71,9 @@ def PdTDescentController_(T):
                        limits: ActuatorLimits = ActuatorLimits(), saturate: bool = True,
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
+            expect_instances("PdTDescentController", ("rig", rig, RigParams),
+                             ("controller", controller, DescentControllerParams),
+                             ("limits", limits, ActuatorLimits))
             if not isinstance(saturate, bool):
                 raise ValueError(f"PdTDescentController saturate = {saturate!r} is invalid: "
                                  f"allowed values are False, True")

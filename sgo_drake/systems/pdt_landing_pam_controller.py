@@ -13,6 +13,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from sgo_drake.params import (ActuatorLimits, LandingControllerParams, OperatingPoint,
                               PamParams, RigParams, SupportParams)
 from sgo_drake._scalar import clip, ite, sign, smax
+from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.landing_support import support_force
 
 PAM_LAW_INPUTS = ("x1", "x1_dot", "x2", "x2_dot")
@@ -112,14 +113,12 @@ def PdTLandingPamController_(T):
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             name = "PdTLandingPamController"
-            for arg, value, cls in (("rig", rig, RigParams),
-                                    ("landing", landing, LandingControllerParams),
-                                    ("support", support, SupportParams),
-                                    ("limits", limits, ActuatorLimits),
-                                    ("operating_point", operating_point, OperatingPoint)):
-                if not isinstance(value, cls):
-                    raise ValueError(f"{name} {arg} = {value!r} is invalid: expected a "
-                                     f"{cls.__name__} instance")
+            expect_instances(name, ("rig", rig, RigParams),
+                             ("landing", landing, LandingControllerParams),
+                             ("support", support, SupportParams),
+                             ("limits", limits, ActuatorLimits))
+            expect_instance(name, "operating_point", operating_point, OperatingPoint,
+                            hint=OPERATING_POINT_HINT)
             op = operating_point
             if not math.isclose(op.F_s, rig.M * (rig.g - op.a_r), rel_tol=1e-9, abs_tol=1e-9):
                 raise ValueError(
@@ -280,12 +279,7 @@ def ForceTrackingPamController_(T):
                        force_setpoint: float = None, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             name = "ForceTrackingPamController"
-            if not isinstance(pam, PamParams):
-                raise ValueError(f"{name} pam = {pam!r} is invalid: expected a PamParams "
-                                 "instance")
-            if not isinstance(limits, ActuatorLimits):
-                raise ValueError(f"{name} limits = {limits!r} is invalid: expected an "
-                                 "ActuatorLimits instance")
+            expect_instances(name, ("pam", pam, PamParams), ("limits", limits, ActuatorLimits))
             if isinstance(force_setpoint, bool) or \
                     not isinstance(force_setpoint, (int, float)) or \
                     not math.isfinite(force_setpoint) or force_setpoint < 0:

@@ -6,6 +6,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ObserverParams, RigParams
+from sgo_drake.systems._checks import expect_instances
 
 OBSERVER_FORMS = ("descent", "load_cell")
 
@@ -51,7 +52,10 @@ def PdTDisturbanceObserver_(T):
         ``d_hat[k+1] = d_hat[k] + sample_period * d_hat_dot(d_hat[k], inputs[k])`` by a
         periodic discrete-update event (offset 0). Forward Euler of the linear part is
         stable only for ``sample_period < 2 / linear_gain(observer)`` (1.76 ms with the
-        defaults). With ``sample_period = 0`` (default) ``d_hat`` is a continuous state.
+        defaults, :func:`max_sample_period`); the system accepts any period (to show the
+        instability), the diagram builders refuse one past the bound
+        (:func:`check_sample_period`). With ``sample_period = 0`` (default) ``d_hat`` is a
+        continuous state.
 
         State: ``d_hat`` (N m), continuous or discrete; initial value 0
         (:meth:`set_initial_estimate` changes it in a context).
@@ -77,6 +81,8 @@ def PdTDisturbanceObserver_(T):
                        observer: ObserverParams = ObserverParams(), form: str = "descent",
                        sample_period: float = 0.0, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
+            expect_instances("PdTDisturbanceObserver", ("rig", rig, RigParams),
+                             ("observer", observer, ObserverParams))
             if form not in OBSERVER_FORMS:
                 raise ValueError(f"PdTDisturbanceObserver form = {form!r} is invalid: allowed "
                                  f"values are {', '.join(OBSERVER_FORMS)}")
@@ -234,3 +240,41 @@ def linear_gain(observer: ObserverParams) -> float:
     if observer.gain_form == "literal":
         return observer.gain / observer.eps_o
     return _base_gain(observer) / observer.eps_o**2
+
+
+def max_sample_period(observer: ObserverParams) -> float:
+    """Stability bound of the sampled (forward Euler) observer [s]: ``2 / linear_gain``.
+
+    Near ``e = 0`` the update ``d_hat[k+1] = d_hat[k] + h d_hat_dot[k]`` is, for the error
+    against a constant ``d_ap``, ``e[k+1] = (1 - h k) e[k]`` with ``k = linear_gain(observer)``:
+    it decays only for ``0 < h < 2 / k``. Literal form: ``2 eps_o / G`` (1.756 ms with the
+    defaults); tangent form: ``2 eps_o^2 / (pi / (2 delta_o T_o))`` (2.037 ms). Past the
+    bound a small error grows (by ``|1 - h k| > 1`` a sample) until the saturation of
+    ``e / (|e| + eps_o)`` stops it: the literal law chatters at the Nyquist rate with
+    ``|e| = h G / 2 - eps_o``, which the torque loop amplifies (hundreds of N of load-cell
+    force at 3 ms on the reduced descent). The tangent gain grows like ``e^2``, so there
+    the bound holds near ``e = 0`` only.
+    """
+    return 2.0 / linear_gain(observer)
+
+
+def check_sample_period(observer: ObserverParams, sample_period: float,
+                        name: str = "sensors.sample_period") -> None:
+    """Raise ValueError naming ``name`` unless ``sample_period`` is 0 (continuous) or below
+    :func:`max_sample_period` (the discretised observer's stability bound)."""
+    h = float(sample_period)
+    if h <= 0.0:
+        return
+    bound = max_sample_period(observer)
+    if h < bound:
+        return
+    if observer.gain_form == "literal":
+        formula = "2 / (G/eps_o)"
+    else:
+        formula = "2 / (pi/(2 delta_o T_o) / eps_o^2)"
+    raise ValueError(
+        f"{name} = {h:g} s is invalid: must be < {formula} = {bound * 1e3:.4g} ms for the "
+        f"discretised observer to be stable (forward Euler of its linear pole "
+        f"{linear_gain(observer):.4g} 1/s; observer.T_o = {observer.T_o:g}, delta_o = "
+        f"{observer.delta_o:g}, eps_o = {observer.eps_o:g}, gain_form = "
+        f"{observer.gain_form}); allowed range is [0, {bound:.4g}) s (0: continuous)")

@@ -4,6 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import PamParams
+from sgo_drake.systems._checks import expect_instance
 from sgo_drake._scalar import smax
 
 
@@ -52,9 +53,7 @@ def PneumaticMuscle_(T):
 
         def _construct(self, pam: PamParams = PamParams(), converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            if not isinstance(pam, PamParams):
-                raise ValueError(f"PneumaticMuscle pam = {pam!r} is invalid: expected a "
-                                 "PamParams instance")
+            expect_instance("PneumaticMuscle", "pam", pam, PamParams)
             self.pam = pam
             self.time_constant = pam.pressure_time_constant
             self.has_pressure_lag = self.time_constant > 0

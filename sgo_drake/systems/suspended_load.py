@@ -4,6 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams
+from sgo_drake.systems._checks import expect_instance
 
 
 @TemplateSystem.define("SuspendedLoad_")
@@ -30,9 +31,7 @@ def SuspendedLoad_(T):
 
         def _construct(self, rig: RigParams = RigParams(), converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
-            if not isinstance(rig, RigParams):
-                raise ValueError(f"SuspendedLoad rig = {rig!r} is invalid: expected a "
-                                 "RigParams instance")
+            expect_instance("SuspendedLoad", "rig", rig, RigParams)
             self.rig = rig
             self.mass = rig.M
             self.cable_force_port = self.DeclareVectorInputPort("cable_force", 1)

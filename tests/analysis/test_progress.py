@@ -61,3 +61,21 @@ def test_a_run_is_quiet_by_default_when_stderr_is_captured(progress, capsys):
                          "reduced")
     simulate(loop, progress=progress)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("flag, shown", [("--progress", True), ("--no-progress", False),
+                                         (None, False)])
+def test_the_cli_progress_flag_reaches_the_simulation(flag, shown, tmp_path, capsys,
+                                                      monkeypatch):
+    import sgo_drake.analysis.simulate as simulate_module
+    from sgo_drake.cli import main
+
+    class Immediate(ProgressLine):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **{**kwargs, "delay_s": 0.0, "interval_s": 0.0})
+
+    monkeypatch.setattr(simulate_module, "ProgressLine", Immediate)
+    argv = ["simulate", "descent-moon", "--t-final", "0.05", "--out", str(tmp_path / "r")]
+    assert main(argv + ([flag] if flag else [])) == 0
+    err = capsys.readouterr().err
+    assert ("sgo-drake (descent): simulated 0.05 of 0.05 s (100 %)" in err) is shown, err

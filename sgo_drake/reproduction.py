@@ -4,8 +4,11 @@
 once, in parallel processes when more than one core is available), writes one PNG per
 paper figure, ``summary.md`` / ``summary.json`` (each figure-level claim of the paper
 beside our number and whether it holds) and, per run, ``runs/<scenario>-<controller>-
-<disturbance>/`` with ``signals.csv`` and ``params.yaml``. :func:`draw_diagram` renders a
-built closed loop's Graphviz description to SVG.
+<disturbance>/`` with ``signals.csv`` and ``params.yaml``.
+
+The module is not called ``reproduce``: importing a submodule binds its name on the
+package, which would hide the function ``sgo_drake.reproduce``. Drawing diagrams lives in
+:mod:`sgo_drake.drawing`.
 """
 
 from __future__ import annotations
@@ -14,10 +17,7 @@ import concurrent.futures
 import json
 import math
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import textwrap
 import time
 from dataclasses import dataclass
@@ -121,6 +121,125 @@ def _execute_in_worker(key: RunKey, run_dir: str):
         return _execute(key, run_dir)
     except SimulationError as err:
         raise WorkerSimulationError(str(err), err.t_reached) from None
+
+
+# ----------------------------------------------------------------------------------------
+# Worker processes: they die with their parent, and are stopped when it is interrupted
+
+
+def _die_with_parent() -> bool:
+    """Ask the kernel to SIGKILL this process when its parent dies (Linux
+    ``prctl(PR_SET_PDEATHSIG, SIGKILL)``); False where that is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        return libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError, TypeError):
+        return False
+
+
+def _watch_parent(parent_pid: int, period: float = 0.5) -> None:
+    """Exit as soon as the parent is gone (this process re-parented): the fallback of
+    :func:`_die_with_parent`."""
+    while os.getppid() == parent_pid:
+        time.sleep(period)
+    os._exit(1)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Initializer of the pool's worker processes: die with the parent (``reproduce``'s
+    process) so that no worker goes on simulating and writing after it was killed; leave
+    Ctrl-C (SIGINT, sent to the whole foreground process group) to the parent, which
+    stops the workers itself."""
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if not _die_with_parent():
+        threading.Thread(target=_watch_parent, args=(parent_pid,),
+                         name="sgo-drake-watch-parent", daemon=True).start()
+    if os.getppid() != parent_pid:  # the parent died before the line above took effect
+        os._exit(1)
+
+
+def _exited(process) -> bool:
+    from multiprocessing.connection import wait
+
+    try:
+        return process.exitcode is not None or bool(wait([process.sentinel], timeout=0))
+    except (OSError, ValueError):  # the process object is closed
+        return True
+
+
+def _wait_exited(processes, timeout: float) -> list:
+    """Wait up to ``timeout`` s for ``processes`` to exit; return those still running."""
+    from multiprocessing.connection import wait
+
+    deadline = time.monotonic() + timeout
+    running = [p for p in processes if not _exited(p)]
+    while running and (left := deadline - time.monotonic()) > 0:
+        try:
+            wait([p.sentinel for p in running], timeout=left)
+        except (OSError, ValueError):
+            time.sleep(0.05)
+        running = [p for p in running if not _exited(p)]
+    return running
+
+
+def _stop_pool(pool, grace: float = 2.0) -> None:
+    """Stop a process pool now: cancel what has not started, SIGTERM the workers (SIGKILL
+    those still running ``grace`` s later) and wait for them to exit, so that nothing
+    writes into the output any more when this returns."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        try:
+            p.terminate()
+        except (OSError, ValueError, AttributeError):
+            pass
+    for p in _wait_exited(processes, grace):
+        try:
+            p.kill()
+        except (OSError, ValueError, AttributeError):
+            pass
+    _wait_exited(processes, grace)
+
+
+def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
+                  metrics: dict, report) -> None:
+    """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``.
+
+    On any exception (a failed run, KeyboardInterrupt, :class:`Interrupted`) the pool is
+    stopped (:func:`_stop_pool`) before the exception goes on, so the caller can remove
+    the temporary output knowing no worker still writes into it.
+    """
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_worker_init,
+        initargs=(os.getpid(),))
+    try:
+        futures = {pool.submit(_execute_in_worker, k, dirs[k]): k for k in keys}
+        for n, fut in enumerate(concurrent.futures.as_completed(futures), 1):
+            key = futures[fut]
+            try:
+                results[key], metrics[key], wall = fut.result()
+            except WorkerSimulationError as err:
+                from sgo_drake.analysis.simulate import SimulationError
+
+                raise SimulationError(f"{run_name(configs[key])}: {err.message}",
+                                      err.t_reached) from None
+            report(n, key, wall)
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 # ----------------------------------------------------------------------------------------
@@ -399,10 +518,23 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
               progress=sys.stderr) -> list:
     """Run the figures ``only`` (default all) into ``out_dir`` atomically; return the claims.
 
-    Raises FileExistsError (non-empty ``out_dir`` without ``force``), ValueError (bad
-    names) before any simulation, SimulationError if a run fails (nothing is written).
+    Raises ValueError (bad names, a dangerous ``out_dir``), FileExistsError (non-empty
+    ``out_dir`` without ``force``; :class:`~sgo_drake.output.OutputLockedError` if another
+    run is writing it) before any simulation, SimulationError if a run fails (nothing is
+    written).
+
+    The output folder is reserved (:func:`sgo_drake.output.reserve_output`, the lock file
+    ``.<name>.lock`` beside it) before the first simulation and until the files are in
+    place; what the reservation cleaned on the way is printed to ``progress``. While it
+    runs, in the main thread, SIGTERM and SIGHUP raise
+    :class:`~sgo_drake.output.Interrupted` (a SystemExit with status 128 + signum: 143,
+    129) and SIGINT KeyboardInterrupt (:func:`sgo_drake.output.signals_as_exceptions`):
+    the worker processes are stopped, the temporary output removed, the lock released and
+    the exception re-raised; the previous handlers are restored when it returns. The
+    worker processes die with this process even if it is killed (SIGKILL; Linux
+    ``PR_SET_PDEATHSIG``, elsewhere a thread that watches the parent).
     """
-    from sgo_drake.output import atomic_output_dir, check_output_dir
+    from sgo_drake.output import reserve_output, signals_as_exceptions
     from sgo_drake.plotting import save_figure
 
     names = list(FIGURES) if not only else list(dict.fromkeys(only))
@@ -413,68 +545,46 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise ValueError(f"--jobs = {jobs} is invalid: allowed range is [1, inf)")
-    check_output_dir(out_dir, force)
-    keys = list(dict.fromkeys(k for n in names for k in FIGURES[n].runs))
-    configs = {k: run_config(k) for k in keys}  # validates before any simulation
-    start = time.perf_counter()
-    results, metrics = {}, {}
-    with atomic_output_dir(out_dir, force) as tmp:
-        dirs = {k: str(tmp / "runs" / run_name(configs[k])) for k in keys}
-        total = len(keys)
+    with signals_as_exceptions(), reserve_output(out_dir, force) as reservation:
+        if reservation.notes and progress is not None:
+            print(f"sgo-drake reproduce: {reservation.note_line()}", file=progress,
+                  flush=True)
+        keys = list(dict.fromkeys(k for n in names for k in FIGURES[n].runs))
+        configs = {k: run_config(k) for k in keys}  # validates before any simulation
+        start = time.perf_counter()
+        results, metrics = {}, {}
+        with reservation.atomic_dir() as tmp:
+            dirs = {k: str(tmp / "runs" / run_name(configs[k])) for k in keys}
+            total = len(keys)
 
-        def report(n, key, wall):
-            c = configs[key]
-            print(f"sgo-drake reproduce: run {n} of {total}: {run_name(c)} "
-                  f"({c.scenario.t_final:g} s simulated, {wall:.1f} s wall)",
-                  file=progress, flush=True)
+            def report(n, key, wall):
+                c = configs[key]
+                if progress is not None:
+                    print(f"sgo-drake reproduce: run {n} of {total}: {run_name(c)} "
+                          f"({c.scenario.t_final:g} s simulated, {wall:.1f} s wall)",
+                          file=progress, flush=True)
 
-        if jobs > 1 and total > 1 and (os.cpu_count() or 1) > 1:
-            import multiprocessing
-
-            ctx = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, total),
-                                                        mp_context=ctx) as pool:
-                futures = {pool.submit(_execute_in_worker, k, dirs[k]): k for k in keys}
-                try:
-                    for n, fut in enumerate(concurrent.futures.as_completed(futures), 1):
-                        key = futures[fut]
-                        results[key], metrics[key], wall = fut.result()
-                        report(n, key, wall)
-                except WorkerSimulationError as err:
-                    for f in futures:
-                        f.cancel()
-                    from sgo_drake.analysis.simulate import SimulationError
-
-                    raise SimulationError(f"{run_name(configs[key])}: {err.message}",
-                                          err.t_reached) from None
-                except BaseException:
-                    for f in futures:
-                        f.cancel()
-                    raise
-        else:
-            for n, key in enumerate(keys, 1):
-                results[key], metrics[key], wall = _execute(key, dirs[key])
-                report(n, key, wall)
-        claims = []
-        for name in names:
-            claims += figure_claims(name, metrics, configs)
-            save_figure(_plot_figure(name, results, configs), tmp / FIGURES[name].filename)
-        wall_time = time.perf_counter() - start
-        (tmp / "summary.md").write_text(summary_markdown(claims, wall_time, total, jobs))
-        (tmp / "summary.json").write_text(json.dumps({
-            "figures": {n: {"file": FIGURES[n].filename, "paper": FIGURES[n].paper,
-                            "runs": [run_name(configs[k]) for k in FIGURES[n].runs]}
-                        for n in names},
-            "claims": [c.as_dict() for c in claims],
-            "runs": {run_name(configs[k]): {kk: _json_safe(v) for kk, v in metrics[k].items()}
-                     for k in keys},
-            "wall_time_s": wall_time, "jobs": jobs}, indent=2) + "\n")
+            if jobs > 1 and total > 1 and (os.cpu_count() or 1) > 1:
+                _run_parallel(keys, dirs, min(jobs, total), configs, results, metrics,
+                              report)
+            else:
+                for n, key in enumerate(keys, 1):
+                    results[key], metrics[key], wall = _execute(key, dirs[key])
+                    report(n, key, wall)
+            claims = []
+            for name in names:
+                claims += figure_claims(name, metrics, configs)
+                save_figure(_plot_figure(name, results, configs),
+                            tmp / FIGURES[name].filename)
+            wall_time = time.perf_counter() - start
+            (tmp / "summary.md").write_text(summary_markdown(claims, wall_time, total, jobs))
+            (tmp / "summary.json").write_text(json.dumps({
+                "figures": {n: {"file": FIGURES[n].filename, "paper": FIGURES[n].paper,
+                                "runs": [run_name(configs[k]) for k in FIGURES[n].runs]}
+                            for n in names},
+                "claims": [c.as_dict() for c in claims],
+                "runs": {run_name(configs[k]): {kk: _json_safe(v)
+                                                for kk, v in metrics[k].items()}
+                         for k in keys},
+                "wall_time_s": wall_time, "jobs": jobs}, indent=2) + "\n")
     return claims
-
-
-# ----------------------------------------------------------------------------------------
-# Drawing
-
-
-# Moved to sgo_drake.drawing (SVG, PNG or PDF by the extension); re-exported here.
-from sgo_drake.drawing import GRAPHVIZ_HINT, GraphvizMissingError, draw_diagram  # noqa: E402,F401
