@@ -1,6 +1,7 @@
 """Shared test utilities: scalar types, port fixing, numeric values of any scalar."""
 
 import numpy as np
+import pytest
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Evaluate, Expression
 
@@ -43,3 +44,14 @@ def port_names(system):
 def feedthrough(system, input_name, output_name) -> bool:
     return system.HasDirectFeedthrough(system.GetInputPort(input_name).get_index(),
                                        system.GetOutputPort(output_name).get_index())
+
+
+def raises_one_line(make, exc, *fragments):
+    """``make()`` raises ``exc`` with a one-line message containing every fragment."""
+    with pytest.raises(exc) as err:
+        make()
+    text = str(err.value)
+    assert "\n" not in text, text
+    for fragment in fragments:
+        assert fragment in text, f"{fragment!r} not in {text!r}"
+    return text

@@ -11,7 +11,7 @@ time. The checks must not break scalar conversion (``_construct_copy``).
 import math
 
 import pytest
-from helpers import as_scalar_type
+from helpers import as_scalar_type, raises_one_line
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression
 from pydrake.systems.analysis import Simulator
@@ -51,15 +51,7 @@ OP = operating_point(P, A_R)
 MOON = Scenario(target="moon")
 
 
-def _raises(make, exc, *fragments):
-    """``make()`` raises ``exc`` with a one-line message containing every fragment."""
-    with pytest.raises(exc) as err:
-        make()
-    text = str(err.value)
-    assert "\n" not in text, text
-    for fragment in fragments:
-        assert fragment in text, f"{fragment!r} not in {text!r}"
-    return text
+_raises = raises_one_line
 
 
 # --------------------------------------------------------------------------------------

@@ -20,16 +20,10 @@ from sgo_drake.params import (SEED_MAX, ActuatorLimits, DescentControllerParams,
                               SgoParams, dump_yaml, load_yaml, replace_path)
 from sgo_drake.scenarios import SCENARIOS, resolve_run
 
+from helpers import raises_one_line
 
-def _raises(make, exc, *fragments):
-    """``make()`` raises ``exc`` with a one-line message containing every fragment."""
-    with pytest.raises(exc) as err:
-        make()
-    text = str(err.value)
-    assert "\n" not in text, text
-    for fragment in fragments:
-        assert fragment in text, f"{fragment!r} not in {text!r}"
-    return text
+
+_raises = raises_one_line
 
 
 def _config(**fields):
