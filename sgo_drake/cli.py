@@ -28,7 +28,7 @@ MESSAGE_LIMIT = 500
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
 #: The commands (named in an interrupt's line even before the arguments are parsed).
-_COMMANDS = ("simulate", "compare", "linearize", "reproduce", "draw")
+_COMMANDS = ("simulate", "compare", "linearize", "reproduce", "draw", "animate", "identify")
 
 
 class CommandFailed(Exception):
@@ -182,6 +182,28 @@ def _probe_output(out, directory: bool = True) -> None:
         pass
 
 
+def _live_view(args, config):
+    """``--meshcat``: (a Meshcat on 127.0.0.1 posing the rig while the run goes, the config),
+    the run paced at ``simulator_config.target_realtime_rate`` (1 if it is 0, so it can be
+    watched; params.yaml records the rate used)."""
+    if not args.meshcat:
+        return None, config
+    from dataclasses import replace
+
+    from sgo_drake.params import copy_simulator_config
+    from sgo_drake.visualization.rig import start_meshcat
+
+    cfg = config.scenario.simulator_config
+    if cfg.target_realtime_rate == 0:
+        cfg = copy_simulator_config(cfg)
+        cfg.target_realtime_rate = 1.0
+        config = replace(config, scenario=replace(config.scenario, simulator_config=cfg))
+    meshcat = start_meshcat()
+    print(f"sgo-drake simulate: Meshcat live view at {meshcat.web_url()} (paced at "
+          f"{cfg.target_realtime_rate:g}x real time)", file=sys.stderr, flush=True)
+    return meshcat, config
+
+
 def _cmd_simulate(args) -> int:
     from sgo_drake.analysis.metrics import WALL_CLOCK_KEYS
     from sgo_drake.output import atomic_output_dir, check_output_dir
@@ -194,8 +216,10 @@ def _cmd_simulate(args) -> int:
     _check_budget(config, args)
     _probe_output(args.out)
     check_output_dir(args.out, args.force)
+    meshcat, config = _live_view(args, config)
     args.stage = "run"
-    result, metrics = run(config, allow_long=args.allow_long, progress=args.progress)
+    result, metrics = run(config, allow_long=args.allow_long, progress=args.progress,
+                          meshcat=meshcat)
     summary = {"scenario": config.scenario_name, "controller": config.controller,
                "plant": config.plant, "target": config.scenario.target,
                "disturbance": config.scenario.disturbance.kind,
@@ -460,6 +484,10 @@ def make_parser() -> argparse.ArgumentParser:
                           "(invert the force map for F_s), constant (u0)")
     _add_run_options(sim)
     _add_allow_long(sim)
+    sim.add_argument("--meshcat", action="store_true",
+                     help="show the rig live in Meshcat (a local server on 127.0.0.1; the URL "
+                          "is printed) while the run goes, paced at real time unless "
+                          "simulator_config.target_realtime_rate says otherwise")
     sim.set_defaults(func=_cmd_simulate)
 
     cmp_ = sub.add_parser(
@@ -561,6 +589,13 @@ def make_parser() -> argparse.ArgumentParser:
     drw.add_argument("--force", action="store_true",
                      help="replace --out if it exists")
     drw.set_defaults(func=_cmd_draw)
+
+    from sgo_drake.visualization.cli import add_animate_parser  # no Meshcat until it runs
+
+    add_animate_parser(sub)
+    from sgo_drake.identification.command import add_identify_parser
+
+    add_identify_parser(sub)  # sgo-drake identify (issue 17): code in sgo_drake/identification
     for sub_parser in sub.choices.values():  # --debug after the command works too
         sub_parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                                 help=argparse.SUPPRESS)

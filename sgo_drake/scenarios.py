@@ -358,35 +358,36 @@ def landing_pam_law(config: RunConfig) -> str:
     return config.pam_law if config.controller == "pdtrc" else "pdt"
 
 
-def build(config: RunConfig, log_period: float = 1e-3):
-    """The closed loop of ``config``."""
+def build(config: RunConfig, log_period: float = 1e-3, meshcat=None):
+    """The closed loop of ``config`` (``meshcat``: a live rig view, see the builders)."""
     spec = SCENARIOS[config.scenario_name]
     if spec.phase == "descent":
         from sgo_drake.diagrams.descent import build_descent
 
         return build_descent(config.params, config.scenario, config.controller, config.plant,
-                             log_period=log_period)
+                             log_period=log_period, meshcat=meshcat)
     if spec.phase == "landing":
         from sgo_drake.diagrams.landing import build_landing
 
         pam_law = landing_pam_law(config)
         return build_landing(config.params, config.scenario, config.controller, config.plant,
-                             log_period=log_period, pam_law=pam_law)
+                             log_period=log_period, pam_law=pam_law, meshcat=meshcat)
     from sgo_drake.diagrams.mission import build_mission
 
     pam_law = landing_pam_law(config)
     return build_mission(config.params, config.scenario, config.controller, config.plant,
-                         log_period=log_period, pam_law=pam_law)
+                         log_period=log_period, pam_law=pam_law, meshcat=meshcat)
 
 
 def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False,
-        budget=None, progress=None):
+        budget=None, progress=None, meshcat=None):
     """Build, simulate and measure ``config``. Returns (result, metrics).
 
     ``t_final`` is checked against the run budget before anything is built
     (:func:`check_budget`; ``allow_long`` lifts it); ``budget`` (a ``RunBudget``) and
     ``allow_long`` go to :func:`~sgo_drake.analysis.simulate.simulate`, and so does
-    ``progress`` (None: a progress line only when stderr is a terminal).
+    ``progress`` (None: a progress line only when stderr is a terminal). ``meshcat``: a
+    pydrake ``Meshcat`` that shows the rig live while it runs.
 
     ``metrics`` are results of the model only; the machine-dependent numbers (wall time,
     real-time factor, QP solves slower than the period) are
@@ -397,7 +398,7 @@ def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False
     from sgo_drake.analysis.simulate import simulate
 
     check_budget(config, allow_long, budget)
-    closed_loop = build(config, log_period)
+    closed_loop = build(config, log_period, meshcat=meshcat)
     result = simulate(closed_loop, budget=budget, allow_long=allow_long, progress=progress)
     phase = SCENARIOS[config.scenario_name].phase
     if phase == "descent":

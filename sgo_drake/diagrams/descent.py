@@ -23,7 +23,7 @@ from pydrake.systems.primitives import (Adder, ConstantVectorSource, Gain, Rando
 from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS, ControllerInputs
 from sgo_drake.diagrams.plant import (PlantHandles, PlantState, add_plant,
                                       descent_equilibrium, hang_at_1g, set_plant_state)
-from sgo_drake.diagrams.signals import SIGNAL_UNITS, SignalSet, add_signal_logger
+from sgo_drake.diagrams.signals import SIGNAL_UNITS, SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
 from sgo_drake.systems._checks import expect_instance
 from sgo_drake.systems.descent_reference import DescentReference
@@ -168,7 +168,7 @@ def add_torque_path(builder, params: SgoParams, tau_command, period: float, syst
 
 def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
                   plant: str = "reduced", nominal: SgoParams | None = None,
-                  log_period: float = 1e-3) -> ClosedLoop:
+                  log_period: float = 1e-3, meshcat=None) -> ClosedLoop:
     """The descent closed loop of the paper's Section 4.1.
 
     Args:
@@ -178,6 +178,8 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         plant: ``reduced`` (paper eq. 7) or ``full`` (the two-DOF rig).
         nominal: the controllers' model; the true ``params`` if None.
         log_period: sampling period of the logged signals (s).
+        meshcat: a pydrake ``Meshcat`` to pose the rig in while simulating (live view,
+            ``sgo_drake.visualization``), or None.
 
     Raises TypeError (:class:`~sgo_drake.params.ParameterTypeError`, also a ValueError) for
     a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
@@ -233,7 +235,8 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         signals.add("omega_dot_meas", measured["omega_dot"])
     for name, port in ports.logged.items():
         signals.add(name, port)
-    logger = add_signal_logger(builder, signals, log_period)
+    logger = add_signal_logger(builder, signals, log_period,
+                               on_signals=meshcat_view(meshcat, params, scenario, "descent"))
 
     diagram = builder.Build()
     diagram.set_name(f"descent_{scenario.target}_{controller}_{plant}")

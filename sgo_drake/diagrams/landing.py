@@ -42,7 +42,7 @@ from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
                                         add_torque_path, check_builder_args)
 from sgo_drake.diagrams.plant import PlantHandles, PlantState, add_plant
-from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
+from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.params import check_choice, LandingFfPidParams, LandingOfMpcParams
 from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
@@ -388,7 +388,8 @@ def check_full_plant(plant: str, what: str) -> None:
 def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtrc",
                   plant: str = "full", nominal: SgoParams | None = None,
                   log_period: float = 1e-3, pam_law: str = "pdt", taps: Taps | None = None,
-                  start: str | None = None) -> ClosedLoop:
+                  start: str | None = None,
+                  meshcat=None) -> ClosedLoop:
     """The landing closed loop of the paper's Section 4.2, from touchdown.
 
     Args:
@@ -400,6 +401,8 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         plant: ``full`` only (the landing needs the PAM and the support).
         nominal: the controllers' model; the true ``params`` if None.
         log_period: sampling period of the logged signals (s).
+        meshcat: a pydrake ``Meshcat`` to pose the rig in while simulating (live view,
+            ``sgo_drake.visualization``), or None.
         pam_law: PAM law of ``pdtrc``: ``pdt`` (eq. 29), ``force_tracking`` or ``constant``
             (``u0``); the baselines accept only the default.
         taps: analysis taps (:mod:`sgo_drake.diagrams.taps`), or None. Tap points
@@ -488,7 +491,8 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     log_measured_signals(signals, ph, measured)
     for name, port in ports.logged.items():
         signals.add(name, port)
-    logger = add_signal_logger(builder, signals, log_period)
+    logger = add_signal_logger(builder, signals, log_period,
+                               on_signals=meshcat_view(meshcat, params, scenario, "landing"))
     add_landing_probes(taps, ph, signals, force_ref.get_output_port())
 
     diagram = builder.Build()

@@ -44,7 +44,7 @@ from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS, TAPS_TYPE
                                         add_rig_inputs, check_full_plant,
                                         log_measured_signals, log_plant_signals)
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
-from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
+from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
@@ -58,7 +58,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                   plant: str = "full", nominal: SgoParams | None = None,
                   log_period: float = 1e-3, pam_law: str = "pdt",
                   share_observer: bool = True, fixed_phase: str | None = None,
-                  taps: Taps | None = None) -> ClosedLoop:
+                  taps: Taps | None = None,
+                  meshcat=None) -> ClosedLoop:
     """The drop mission: descent from rest at ``scenario.h``, touchdown, landing.
 
     Args:
@@ -71,6 +72,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         plant: ``full`` only.
         nominal: the controllers' model; the true ``params`` if None.
         log_period: sampling period of the logged signals (s).
+        meshcat: a pydrake ``Meshcat`` to pose the rig in while simulating (live view,
+            ``sgo_drake.visualization``), or None.
         pam_law: the landing PAM law of ``pdtrc`` (``pdt``, ``force_tracking``,
             ``constant``).
         share_observer: ``pdtrc`` only: one load-cell PdT observer for both phases.
@@ -210,7 +213,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         signals.add(name, port)
     for name, port in landing.logged.items():
         signals.add(f"{name}_landing" if name in signals.ports else name, port)
-    logger = add_signal_logger(builder, signals, log_period)
+    logger = add_signal_logger(builder, signals, log_period,
+                               on_signals=meshcat_view(meshcat, params, scenario, "mission"))
     taps.probe_descent_errors(ph.outputs, reference, params.rig.R)
     add_landing_probes(taps, ph, signals, reference["force_ref"])
 

@@ -46,8 +46,12 @@ class SignalSet:
         return list(self.ports)
 
 
-def add_signal_logger(builder, signals: SignalSet, period: float):
-    """Mux every signal of ``signals`` into one VectorLogSink published every ``period`` s."""
+def add_signal_logger(builder, signals: SignalSet, period: float, on_signals=None):
+    """Mux every signal of ``signals`` into one VectorLogSink published every ``period`` s.
+
+    ``on_signals(builder, mux_output_port, names)``, if given, wires more consumers of the
+    same vector (e.g. :func:`meshcat_view`'s live rig view).
+    """
     if not period > 0:
         raise ValueError(f"log period = {period!r} is invalid: allowed range is (0, inf) s")
     mux = builder.AddNamedSystem("signal_mux", Multiplexer([1] * len(signals.ports)))
@@ -55,4 +59,23 @@ def add_signal_logger(builder, signals: SignalSet, period: float):
         builder.Connect(port, mux.get_input_port(i))
     logger = LogVectorOutput(mux.get_output_port(), builder, period)
     logger.set_name("signal_logger")
+    if on_signals is not None:
+        on_signals(builder, mux.get_output_port(), signals.names)
     return logger
+
+
+def meshcat_view(meshcat, params, scenario, phase: str):
+    """An ``on_signals`` hook that poses the rig in ``meshcat`` while the loop simulates
+    (``sgo_drake.visualization.live``; imported only when asked for), or None."""
+    if meshcat is None:
+        return None
+
+    def wire(builder, port, names):
+        from sgo_drake.visualization.live import add_rig_publisher
+        from sgo_drake.visualization.rig import RigGeometry
+
+        geometry = RigGeometry(R=params.rig.R, x_p0=params.pam.x_p0)
+        add_rig_publisher(builder, port, names, meshcat, geometry=geometry,
+                          drop_height=max(scenario.h, 0.05), phase_kind=phase)
+
+    return wire
