@@ -28,7 +28,8 @@ MESSAGE_LIMIT = 500
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
 #: The commands (named in an interrupt's line even before the arguments are parsed).
-_COMMANDS = ("simulate", "compare", "linearize", "reproduce", "draw", "animate", "identify")
+_COMMANDS = ("simulate", "compare", "linearize", "reproduce", "draw", "animate", "identify",
+             "study")
 
 
 class CommandFailed(Exception):
@@ -596,6 +597,9 @@ def make_parser() -> argparse.ArgumentParser:
     from sgo_drake.identification.command import add_identify_parser
 
     add_identify_parser(sub)  # sgo-drake identify (issue 17): code in sgo_drake/identification
+    from sgo_drake.studies.command import add_study_parser
+
+    add_study_parser(sub)  # sgo-drake study: code in sgo_drake/studies
     for sub_parser in sub.choices.values():  # --debug after the command works too
         sub_parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                                 help=argparse.SUPPRESS)

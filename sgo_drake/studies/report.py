@@ -1,0 +1,210 @@
+"""A study's final files: the sorted table, summary.json/.md, histograms.png, parquet.
+
+Statistics are over the ``ok`` rows with a finite value: count, mean, std (ddof 1),
+min, p5, p50, p95, max. A boolean metric also gets its pass rate (fraction true). A
+metric with a bound of the paper's objectives (``SgoParams().specs``, the study's fixed
+``set`` applied) gets the rate of ok runs within it (a missing/nan value counts as not
+within): :data:`SPEC_BOUNDS`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+#: metric -> (field of params.specs, how the bound reads). Only metrics of this table
+#: are checked against a spec; the descent claims of the paper are not parameters.
+SPEC_BOUNDS = {
+    "landing_force_error_max_after_Td": ("eps_F", "N"),
+    "landing_velocity_max_after_Td": ("eps_v", "m/s"),
+    "max_compression": ("stroke", "m"),
+}
+#: Boolean metrics (pass rate = fraction true).
+BOOLEAN_METRICS = ("meets_specs_after_Td", "stroke_exceeded", "pam_left_valid_range")
+
+
+def _number(text: str) -> float:
+    if text in ("", None):
+        return math.nan
+    if text in ("true", "false"):
+        return 1.0 if text == "true" else 0.0
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def _sorted_unique(rows: list) -> list:
+    seen, out = set(), []
+    for r in sorted(rows, key=lambda r: int(r["run"])):
+        if r["run"] not in seen:
+            seen.add(r["run"])
+            out.append(r)
+    return out
+
+
+def summarize(spec, rows: list) -> dict:
+    from sgo_drake.output import json_value
+
+    rows = _sorted_unique(rows)
+    counts = {s: sum(r["status"] == s for r in rows) for s in
+              ("ok", "failed", "diverged", "timeout")}
+    specs = spec.resolve().params.specs
+    ok = [r for r in rows if r["status"] == "ok"]
+    metrics = {}
+    for m in spec.metrics:
+        values = np.array([_number(r[m]) for r in ok], float)
+        finite = values[np.isfinite(values)]
+        entry = {"count": int(finite.size)}
+        if finite.size:
+            p5, p50, p95 = np.percentile(finite, [5, 50, 95])
+            entry.update(mean=float(finite.mean()),
+                         std=float(finite.std(ddof=1)) if finite.size > 1 else math.nan,
+                         min=float(finite.min()), p5=float(p5), p50=float(p50),
+                         p95=float(p95), max=float(finite.max()))
+        else:
+            entry.update({k: math.nan for k in ("mean", "std", "min", "p5", "p50", "p95",
+                                                "max")})
+        if m in BOOLEAN_METRICS:
+            entry["pass_rate"] = float(finite.mean()) if finite.size else math.nan
+        if m in SPEC_BOUNDS:
+            name, unit = SPEC_BOUNDS[m]
+            bound = float(getattr(specs, name))
+            within = np.isfinite(values) & (values <= bound)
+            entry["spec"] = f"{m} <= {bound:g} {unit} (specs.{name})"
+            entry["spec_pass_rate"] = float(within.mean()) if values.size else math.nan
+        metrics[m] = {k: json_value(v) for k, v in entry.items()}
+    return {"scenario": spec.scenario, "controller": spec.controller, "runs": len(rows),
+            "planned_runs": spec.n_runs, "status": counts, "metrics": metrics,
+            "varied": spec.varied, "seed": spec.seed}
+
+
+def summary_markdown(summary: dict) -> str:
+    def fmt(v):
+        if v is None:
+            return "-"
+        if isinstance(v, str):
+            return v
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    s = summary["status"]
+    lines = [f"# Study: {summary['scenario']} ({summary['controller'] or 'default'} "
+             "controller)", "",
+             f"{summary['runs']} of {summary['planned_runs']} runs: {s['ok']} ok, "
+             f"{s['failed']} failed, {s['diverged']} diverged, {s['timeout']} timeout. "
+             f"Varied: {', '.join(summary['varied'])}; seed {summary['seed']}.", "",
+             "Statistics over the ok runs with a value.", "",
+             "| metric | count | mean | std | min | p5 | p50 | p95 | max | pass rate |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    notes = []
+    for m, e in summary["metrics"].items():
+        rate = e.get("pass_rate", e.get("spec_pass_rate"))
+        lines.append(f"| {m} | " + " | ".join(fmt(e[k]) for k in (
+            "count", "mean", "std", "min", "p5", "p50", "p95", "max")) + f" | {fmt(rate)} |")
+        if "spec" in e:
+            notes.append(f"- {m}: pass rate = fraction of ok runs with {e['spec']}.")
+        elif "pass_rate" in e:
+            notes.append(f"- {m}: pass rate = fraction of ok runs where it is true.")
+    if notes:
+        lines += [""] + notes
+    return "\n".join(lines) + "\n"
+
+
+def histograms(spec, rows: list):
+    """A figure with one histogram per metric (ok runs), on a bare matplotlib Figure."""
+    from matplotlib.figure import Figure
+
+    rows = [r for r in rows if r["status"] == "ok"]
+    n = len(spec.metrics)
+    ncols = min(3, n)
+    nrows = math.ceil(n / ncols)
+    fig = Figure(figsize=(4.2 * ncols, 3.2 * nrows), layout="constrained")
+    specs = spec.resolve().params.specs
+    for k, m in enumerate(spec.metrics):
+        ax = fig.add_subplot(nrows, ncols, k + 1)
+        values = np.array([_number(r[m]) for r in rows], float)
+        values = values[np.isfinite(values)]
+        if values.size:
+            ax.hist(values, bins=min(30, max(5, int(math.sqrt(values.size)) + 1)),
+                    color="tab:blue", alpha=0.8)
+        else:
+            ax.text(0.5, 0.5, "no values", ha="center", va="center", transform=ax.transAxes)
+        if m in SPEC_BOUNDS:
+            bound = float(getattr(specs, SPEC_BOUNDS[m][0]))
+            ax.axvline(bound, color="tab:red", ls="--", lw=1.0, label=f"spec {bound:g}")
+            ax.legend(fontsize=7)
+        ax.set_title(m, fontsize=9)
+        ax.set_ylabel("runs")
+    fig.suptitle(f"{spec.scenario}: {len(rows)} ok runs", fontsize=10)
+    return fig
+
+
+def write_final(out: Path, spec, cols: list, rows: list, *, wall_time_s: float,
+                new_runs: int, workers, scheduler) -> dict:
+    """Write the final files atomically; return the summary."""
+    import io
+
+    from sgo_drake.output import atomic_write_bytes, atomic_write_text, dumps_json
+    from sgo_drake.studies.runner import header_line, row_line
+
+    rows = _sorted_unique(rows)
+    atomic_write_text(out / "results.csv", header_line(cols) + "".join(
+        row_line(cols, r) for r in rows), force=True)
+    summary = summarize(spec, rows)
+    summary["wall_clock"] = {"wall_time_s": wall_time_s, "runs_this_session": new_runs,
+                             "workers": workers, "scheduler": scheduler}
+    atomic_write_text(out / "summary.json", dumps_json(summary) + "\n", force=True)
+    atomic_write_text(out / "summary.md", summary_markdown(summary), force=True)
+    buf = io.BytesIO()
+    histograms(spec, rows).savefig(buf, format="png", dpi=100)
+    atomic_write_bytes(out / "histograms.png", buf.getvalue(), force=True)
+    try:
+        import pandas  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return summary
+    buf = io.BytesIO()
+    frame_from_rows(spec.varied, spec.metrics, cols, rows).to_parquet(buf, index=False)
+    atomic_write_bytes(out / "results.parquet", buf.getvalue(), force=True)
+    return summary
+
+
+def _pandas():
+    try:
+        import pandas
+    except ImportError:
+        raise ImportError("load_results needs pandas: pip install 'sgo-drake[studies]' "
+                          "(the studies extra: pandas, pyarrow)") from None
+    return pandas
+
+
+def frame_from_rows(varied, metrics, cols, rows):
+    pd = _pandas()
+    frame = pd.DataFrame([[r[c] for c in cols] for r in rows], columns=cols)
+    frame["run"] = frame["run"].astype(int)
+    for c in list(metrics) + list(varied) + ["wall_time_s"]:
+        col = frame[c]
+        if col.isin(["true", "false", ""]).all() and col.isin(["true", "false"]).any():
+            frame[c] = col.map({"true": True, "false": False, "": None}).astype("boolean")
+            continue
+        numeric = pd.to_numeric(col.replace("", "nan"), errors="coerce")
+        if numeric.notna().sum() == (col != "").sum():
+            frame[c] = numeric
+    frame["message"] = frame["message"].fillna("")
+    return frame.sort_values("run").reset_index(drop=True)
+
+
+def load_results(out_dir):
+    """The results table of the study in ``out_dir`` as a pandas DataFrame (one row per
+    run, sorted by run id; numbers as floats, booleans as a nullable boolean column)."""
+    from sgo_drake.studies.runner import columns, read_rows
+    from sgo_drake.studies.spec import load_spec
+
+    _pandas()
+    out = Path(out_dir)
+    spec = load_spec(out / "study.yaml", validate=False)
+    cols = columns(spec)
+    return frame_from_rows(spec.varied, spec.metrics, cols,
+                           _sorted_unique(read_rows(out / "results.csv", cols)))
