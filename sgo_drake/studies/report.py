@@ -109,7 +109,42 @@ def summary_markdown(summary: dict) -> str:
             notes.append(f"- {m}: pass rate = fraction of ok runs where it is true.")
     if notes:
         lines += [""] + notes
+    o = summary.get("optimize")
+    if o is not None:
+        lines += ["", f"Optimize ({o['method']}): {o['direction']} {o['objective']}, "
+                  f"{o['evaluations']} evaluations of a budget of {o['budget']}."]
+        if o["best_run"] is None:
+            lines.append("No run succeeded: no best run.")
+        else:
+            vals = ", ".join(f"{k} = {fmt(v)}" for k, v in o["best_values"].items())
+            lines.append(f"Best: run {o['best_run']}, {vals}: {o['objective']} = "
+                         f"{fmt(o['best_objective'])}.")
     return "\n".join(lines) + "\n"
+
+
+def optimize_summary(spec, rows: list, info: dict) -> dict:
+    """The best run of an optimize study (its values and objective), the evaluations."""
+    from sgo_drake.studies.runner import objective_value
+
+    opt = spec.optimize
+    best = None
+    for r in rows:  # sorted by run: the first of equal objectives wins
+        f = objective_value(spec, r)
+        if f < PENALTY_FOR_BEST and (best is None or f < best[0]):
+            best = (f, r)
+    out = {"objective": opt.objective, "direction": opt.direction, "method": opt.method,
+           "budget": opt.budget, "evaluations": len(rows),
+           "optimizer_message": info.get("message"), "best_run": None}
+    if best is not None:
+        r = best[1]
+        out["best_run"] = int(r["run"])
+        out["best_values"] = {n: _number(r[n]) for n in spec.varied}
+        out["best_objective"] = _number(r[opt.objective])
+    return out
+
+
+#: Objectives at or above this are failed runs (runner.PENALTY), never the best.
+PENALTY_FOR_BEST = 1.0e12
 
 
 def histograms(spec, rows: list):
@@ -142,7 +177,7 @@ def histograms(spec, rows: list):
 
 
 def write_final(out: Path, spec, cols: list, rows: list, *, wall_time_s: float,
-                new_runs: int, workers, scheduler) -> dict:
+                new_runs: int, workers, scheduler, optimizer: dict | None = None) -> dict:
     """Write the final files atomically; return the summary."""
     import io
 
@@ -155,6 +190,8 @@ def write_final(out: Path, spec, cols: list, rows: list, *, wall_time_s: float,
     summary = summarize(spec, rows)
     summary["wall_clock"] = {"wall_time_s": wall_time_s, "runs_this_session": new_runs,
                              "workers": workers, "scheduler": scheduler}
+    if optimizer is not None:
+        summary["optimize"] = optimize_summary(spec, rows, optimizer)
     atomic_write_text(out / "summary.json", dumps_json(summary) + "\n", force=True)
     atomic_write_text(out / "summary.md", summary_markdown(summary), force=True)
     buf = io.BytesIO()

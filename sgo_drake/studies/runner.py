@@ -337,6 +337,9 @@ def run_study(spec, out_dir, workers: int | None = None, scheduler=None,
     stream = progress if hasattr(progress, "write") else sys.stderr
     enabled = bool(progress) if progress is not None and not hasattr(progress, "write") \
         else (hasattr(progress, "write") or stream.isatty())
+    if spec.optimize is not None:
+        return _run_optimize(spec, spec_text, out, workers, scheduler, resume, force,
+                             enabled, stream)
     fresh = not (resume and (out / "study.yaml").exists())
     if resume and not fresh:
         _check_resume(out, spec)
@@ -374,6 +377,156 @@ def run_study(spec, out_dir, workers: int | None = None, scheduler=None,
         return write_final(out, spec, cols, rows, wall_time_s=wall, new_runs=len(tasks),
                            workers=None if scheduler is not None else workers,
                            scheduler=None if scheduler is None else str(scheduler))
+
+
+# ----------------------------------------------------------------------------------------
+# Optimise mode
+
+#: Objective of a run that failed, diverged, timed out or has no finite value (the
+#: optimiser's view; the row keeps its status and an empty metric).
+PENALTY = 1.0e12
+
+
+def objective_value(spec: StudySpec, row: dict) -> float:
+    """The value the optimiser minimises for ``row`` (negated for maximize; PENALTY for
+    a run that is not ok or has no finite objective)."""
+    opt = spec.optimize
+    value = row.get(opt.objective)
+    if row.get("status") != "ok" or value is None:
+        return PENALTY
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return PENALTY
+    if not math.isfinite(value):
+        return PENALTY
+    return value if opt.direction == "minimize" else -value
+
+
+def optimize_task(spec: StudySpec, index: int, values: dict) -> dict:
+    from sgo_drake.studies.spec import value_text
+
+    return {"run": index, "scenario": spec.scenario, "controller": spec.controller,
+            "overrides": spec.fixed_overrides() + [f"{k}={value_text(v)}"
+                                                   for k, v in values.items()],
+            "values": values, "metrics": list(spec.metrics),
+            "time_limit_s": spec.time_limit_s}
+
+
+class _BatchEngine:
+    """Runs batches of tasks through one engine kept for the whole optimisation: this
+    process, a local spawn pool, or a Dask client (address, Client or 'local')."""
+
+    def __init__(self, stack: contextlib.ExitStack, workers: int, scheduler):
+        self.pool = self.client = None
+        if scheduler is not None:
+            try:
+                from dask.distributed import Client, LocalCluster
+            except ImportError:
+                raise ImportError("scheduler needs Dask: pip install 'sgo-drake[dask]' "
+                                  "(or 'dask[distributed]')") from None
+            if scheduler == "local":
+                cluster = stack.enter_context(LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    host="127.0.0.1", dashboard_address=None))
+                scheduler = cluster.scheduler_address
+            self.client = scheduler if isinstance(scheduler, Client) else \
+                stack.enter_context(Client(scheduler))
+        elif workers > 1:
+            import multiprocessing
+
+            from sgo_drake.reproduction import _stop_pool, _worker_init
+
+            self.pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                initializer=_worker_init, initargs=(os.getpid(),))
+            stack.callback(_stop_pool, self.pool)
+
+    def rows(self, tasks):
+        if self.client is not None:
+            yield from _rows_dask(tasks, self.client)
+        elif self.pool is not None:
+            futures = [self.pool.submit(execute_run, t) for t in tasks]
+            for fut in concurrent.futures.as_completed(futures):
+                yield fut.result()
+        else:
+            yield from _rows_in_process(tasks)
+
+
+def population_size(budget: int, n_params: int) -> tuple:
+    """(popsize, population members) for differential_evolution within ``budget`` runs:
+    members = max(5, popsize * n_params), at most half the budget when it allows (so at
+    least one generation follows the initial population), popsize at most 15."""
+    popsize = max(1, min(15, budget // (2 * n_params)))
+    return popsize, max(5, popsize * n_params)
+
+
+def _optimize(spec: StudySpec, engine: _BatchEngine, sink, bar) -> dict:
+    import numpy as np
+    from scipy.optimize import differential_evolution
+
+    opt = spec.optimize
+    names = [n for n, _, _ in opt.bounds]
+    counter = [0]
+    best = {}
+
+    def evaluate_batch(_func, candidates):
+        tasks = []
+        candidates = list(candidates)
+        for x in candidates[:max(0, opt.budget - counter[0])]:  # never past the budget
+            values = {n: float(v) for n, v in zip(names, np.asarray(x, float))}
+            tasks.append(optimize_task(spec, counter[0], values))
+            counter[0] += 1
+        got = {}
+        for row in engine.rows(tasks):
+            sink.append(row)
+            bar.update(row)
+            got[row["run"]] = row
+        out = []
+        for t in tasks:
+            row = got[t["run"]]
+            f = objective_value(spec, row)
+            if not best or f < best["f"]:  # the first of equal values, in run order
+                best.update(f=f, run=t["run"], values=t["values"])
+            out.append(f)
+        return out + [math.inf] * (len(candidates) - len(tasks))
+
+    popsize, members = population_size(opt.budget, len(names))
+    generations = max(0, -(-(opt.budget - members) // members))
+    result = differential_evolution(
+        lambda x: PENALTY, [(lo, hi) for _, lo, hi in opt.bounds], popsize=popsize,
+        maxiter=generations, polish=False, updating="deferred",
+        workers=evaluate_batch, rng=np.random.default_rng(spec.seed), init="latinhypercube")
+    return {"evaluations": counter[0], "best_run": best.get("run"),
+            "message": str(result.message)}
+
+
+def _run_optimize(spec, spec_text, out, workers, scheduler, resume, force, enabled, stream):
+    from sgo_drake.output import reserve_output
+    from sgo_drake.studies.report import write_final
+
+    if resume:
+        raise SpecError("--resume is not supported for optimize studies yet: start again "
+                        "with --force")
+    cols = columns(spec)
+    with reserve_output(out, force=force) as reservation:
+        _prepare_dir(reservation, spec_text, cols)
+        results = out / "results.csv"
+        bar = Progress(spec.optimize.budget, 0, enabled, stream)
+        start = time.perf_counter()
+        sink = ResultsFile(results, cols)
+        try:
+            with contextlib.ExitStack() as stack:
+                engine = _BatchEngine(stack, workers, scheduler)
+                info = _optimize(spec, engine, sink, bar)
+        finally:
+            sink.close()
+        wall = time.perf_counter() - start
+        rows = read_rows(results, cols)
+        return write_final(out, spec, cols, rows, wall_time_s=wall, new_runs=len(rows),
+                           workers=None if scheduler is not None else workers,
+                           scheduler=None if scheduler is None else str(scheduler),
+                           optimizer=info)
 
 
 def _spec_yaml(spec: StudySpec) -> str:

@@ -26,7 +26,12 @@ import numpy as np
 
 #: Keys of a spec file.
 SPEC_KEYS = ("scenario", "controller", "description", "set", "vary", "grid", "samples",
-             "seed", "metrics", "time_limit_s")
+             "seed", "metrics", "time_limit_s", "optimize")
+#: Keys of an ``optimize`` block (``method`` optional: differential_evolution).
+OPTIMIZE_KEYS = ("objective", "direction", "bounds", "budget", "method")
+OPTIMIZE_METHODS = ("differential_evolution",)
+OPTIMIZE_DIRECTIONS = ("minimize", "maximize")
+MAX_BUDGET = 100_000
 #: Distribution kinds of ``vary`` and the number of parameters each takes.
 DISTRIBUTIONS = {"uniform": 2, "normal": 2, "lognormal": 2, "integers": 2, "choice": None}
 #: Optional keys beside the kind in a ``vary`` entry.
@@ -277,14 +282,19 @@ class StudySpec:
     seed: int = 0
     metrics: tuple = ()
     time_limit_s: float = DEFAULT_TIME_LIMIT_S
+    optimize: Optimize | None = None
     raw: dict = field(default_factory=dict, compare=False)
 
     @property
     def varied(self) -> list:
+        if self.optimize is not None:
+            return [n for n, _, _ in self.optimize.bounds]
         return [d.name for d in self.vary] + [n for n, _ in self.grid]
 
     @property
     def n_runs(self) -> int:
+        if self.optimize is not None:
+            return self.optimize.budget
         if self.grid:
             return math.prod(len(v) for _, v in self.grid)
         return int(self.samples)
@@ -300,6 +310,8 @@ class StudySpec:
 
     def values(self, index: int) -> dict:
         """The varied values of run ``index`` (name -> value), from (seed, index) only."""
+        if self.optimize is not None:
+            raise SpecError("an optimize study has no planned runs: the optimiser picks them")
         if not 0 <= index < self.n_runs:
             raise IndexError(f"run {index} is outside the study (0 to {self.n_runs - 1})")
         if self.grid:
@@ -336,6 +348,9 @@ class StudySpec:
             base = self.resolve()
         except ValueError as err:
             raise SpecError(f"set: {err}") from None
+        if self.optimize is not None:
+            self.optimize.check(self, base)
+            return
         for dist in self.vary:
             check_support(dist, base)
         names = [d.name for d in self.vary] + [n for n, _ in self.grid]
@@ -376,6 +391,106 @@ class StudySpec:
                            overrides=self.fixed_overrides() +
                            [f"{k}={value_text(v)}" for k, v in values.items()],
                            command="study")
+
+
+@dataclass(frozen=True)
+class Optimize:
+    """An ``optimize`` block: minimise (or maximise) the metric ``objective`` over the float
+    fields of ``bounds`` (name, lo, hi) with at most ``budget`` runs."""
+
+    objective: str
+    direction: str = "minimize"
+    bounds: tuple = ()
+    budget: int = 1
+    method: str = "differential_evolution"
+
+    def check(self, spec: StudySpec, base) -> None:
+        from sgo_drake.scenarios import check_budget
+
+        for name, lo, hi in self.bounds:
+            where = f"optimize.bounds.{name}"
+            f, hint = _field_of(name, base)
+            if f is None:
+                try:
+                    spec.resolve_with({name: float(lo)})
+                except ValueError as err:
+                    raise SpecError(f"{where}: {err}") from None
+                raise SpecError(f"{where}: not a float parameter field (optimize varies "
+                                "float fields only)")
+            if hint is not float:
+                raise SpecError(f"{where}: {name} is a{'n' if hint is int else ''} "
+                                f"{getattr(hint, '__name__', hint)} parameter; optimize "
+                                "varies float fields only")
+            try:
+                check_support(Distribution(name, "uniform", (lo, hi)), base)
+            except SpecError as err:
+                raise SpecError(str(err).replace(f"vary.{name}: the uniform draws span",
+                                                 f"{where}: [lo, hi] =")) from None
+            for v in (lo, 0.5 * (lo + hi), hi):
+                try:
+                    spec.resolve_with({name: v})
+                except ValueError as err:
+                    raise SpecError(f"{where}: value {v!r}: {err}") from None
+        try:
+            spec.resolve_with({n: lo for n, lo, _ in self.bounds})
+            config = spec.resolve_with({n: hi for n, _, hi in self.bounds})
+            check_budget(config, budget=spec.budget())
+        except ValueError as err:
+            raise SpecError(f"optimize.bounds: {err}") from None
+
+
+def parse_optimize(entry, phase: str, scenario: str, fixed: dict) -> Optimize:
+    if not isinstance(entry, dict):
+        raise SpecError(f"optimize = {_short(entry)} is invalid: expected a mapping of "
+                        f"{', '.join(OPTIMIZE_KEYS)}")
+    unknown = [k for k in entry if k not in OPTIMIZE_KEYS]
+    if unknown:
+        raise SpecError(f"optimize.{unknown[0]}: unknown key (allowed keys are "
+                        f"{', '.join(OPTIMIZE_KEYS)})")
+    for key in ("objective", "bounds", "budget"):
+        if key not in entry:
+            raise SpecError(f"optimize.{key}: missing")
+    objective = entry["objective"]
+    if objective not in PHASE_METRICS[phase] or objective in BOOLEAN_METRICS:
+        raise SpecError(f"optimize.objective = {_short(objective)} is invalid: not a numeric "
+                        f"metric of {phase} scenarios ({scenario}): allowed values are "
+                        + ", ".join(m for m in PHASE_METRICS[phase]
+                                    if m not in BOOLEAN_METRICS))
+    direction = entry.get("direction", "minimize")
+    if direction not in OPTIMIZE_DIRECTIONS:
+        raise SpecError(f"optimize.direction = {_short(direction)} is invalid: allowed "
+                        f"values are {', '.join(OPTIMIZE_DIRECTIONS)}")
+    method = entry.get("method", "differential_evolution")
+    if method not in OPTIMIZE_METHODS:
+        raise SpecError(f"optimize.method = {_short(method)} is invalid: allowed values "
+                        f"are {', '.join(OPTIMIZE_METHODS)}")
+    budget = entry["budget"]
+    if not _is_int(budget) or not 1 <= budget <= MAX_BUDGET:
+        raise SpecError(f"optimize.budget = {_short(budget)} is invalid: allowed range is "
+                        f"an integer in [1, {MAX_BUDGET}]")
+    raw = entry["bounds"]
+    if not isinstance(raw, dict) or not raw:
+        raise SpecError(f"optimize.bounds = {_short(raw)} is invalid: expected a mapping of "
+                        "--set names to [lo, hi], e.g. {descent.k: [2.0, 20.0]}")
+    bounds = []
+    for name, b in raw.items():
+        where = f"optimize.bounds.{name}"
+        if not isinstance(name, str):
+            raise SpecError(f"optimize.bounds key {_short(name)} is invalid: expected a "
+                            "--set name")
+        if name in fixed:
+            raise SpecError(f"{where}: also given in set; give it in one place")
+        if not (isinstance(b, list) and len(b) == 2 and all(_is_real(v) for v in b)):
+            raise SpecError(f"{where} = {_short(b)} is invalid: expected [lo, hi], two "
+                            "finite numbers")
+        if not b[0] < b[1]:
+            raise SpecError(f"{where}: [lo, hi] needs lo < hi, got {_short(b)}")
+        bounds.append((name, float(b[0]), float(b[1])))
+    return Optimize(objective, direction, tuple(bounds), int(budget), method)
+
+
+#: Metrics that are true/false (not an optimisation objective).
+BOOLEAN_METRICS = ("meets_specs_after_Td", "stroke_exceeded", "pam_left_valid_range")
 
 
 def _values_text(values: dict) -> str:
@@ -419,7 +534,16 @@ def spec_from_data(data, source: str = "spec") -> StudySpec:
         raise SpecError(f"grid = {_short(grid_raw)} is invalid: expected a mapping of "
                         "--set names to lists of values")
     samples = data.get("samples")
-    if grid_raw:
+    optimize = None
+    if "optimize" in data:
+        given = [k for k in ("vary", "grid", "samples") if k in data]
+        if given:
+            raise SpecError(f"optimize: give either optimize or {given[0]}, not both (the "
+                            "optimiser picks the runs)")
+        optimize = parse_optimize(data["optimize"], phase, scenario, fixed)
+    if optimize is not None:
+        pass
+    elif grid_raw:
         if vary_raw:
             raise SpecError("grid: give either vary (with samples) or grid, not both")
         if samples is not None:
@@ -434,6 +558,8 @@ def spec_from_data(data, source: str = "spec") -> StudySpec:
             raise SpecError(f"samples = {_short(samples)} is invalid: allowed range is "
                             f"an integer in [1, {MAX_RUNS}]")
     names = list(vary_raw) + list(grid_raw)
+    if optimize is not None:
+        names = [n for n, _, _ in optimize.bounds]
     for name in names:
         if not isinstance(name, str):
             raise SpecError(f"vary/grid key {_short(name)} is invalid: expected a --set name")
@@ -460,6 +586,9 @@ def spec_from_data(data, source: str = "spec") -> StudySpec:
         from sgo_drake.scenarios import COMPARISON_METRICS
 
         metrics = [k for k, _ in COMPARISON_METRICS[phase] if k not in QP_METRICS]
+    if optimize is not None and isinstance(metrics, list) and \
+            optimize.objective not in metrics:
+        metrics = [optimize.objective] + list(metrics)
     if not isinstance(metrics, list) or not metrics or not all(
             isinstance(m, str) for m in metrics):
         raise SpecError(f"metrics = {_short(metrics)} is invalid: expected a non-empty list "
@@ -483,8 +612,9 @@ def spec_from_data(data, source: str = "spec") -> StudySpec:
                         "finite number in (0, inf) s")
     return StudySpec(scenario=scenario, controller=controller, description=description,
                      set=dict(fixed), vary=vary, grid=tuple(grid),
-                     samples=None if grid else int(samples), seed=int(seed),
-                     metrics=tuple(metrics), time_limit_s=float(limit), raw=dict(data))
+                     samples=None if grid or optimize else int(samples), seed=int(seed),
+                     metrics=tuple(metrics), time_limit_s=float(limit), optimize=optimize,
+                     raw=dict(data))
 
 
 def parse_spec_text(text: str, source: str = "spec") -> StudySpec:
@@ -524,10 +654,12 @@ def load_spec(path_or_text, *, validate: bool = True, text: bool = False) -> Stu
 
 def iter_runs(spec: StudySpec):
     """(index, values) of every run."""
+    if spec.optimize is not None:
+        return
     for i in range(spec.n_runs):
         yield i, spec.values(i)
 
 
-__all__ = ["SpecError", "StudySpec", "Distribution", "load_spec", "parse_spec_text",
+__all__ = ["SpecError", "StudySpec", "Distribution", "Optimize", "load_spec", "parse_spec_text",
            "spec_from_data", "PHASE_METRICS", "iter_runs"]
 

@@ -176,3 +176,10 @@ def test_cli_exits_2_for_a_bad_spec(tmp_path, capsys):
     assert "vary.rig.m_lx" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
     assert math.isfinite(1.0)
+
+
+def test_noise_sweep_study_validates():
+    spec = load_spec(ROOT / "studies" / "noise-sweep.yaml")
+    assert spec.n_runs == 40
+    assert spec.varied == ["sensors.acceleration_source", "sensors.omega_noise_std",
+                           "sensors.sample_period"]
