@@ -23,6 +23,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from sgo_drake.workers import spawn_pool, stop_pool
+
 #: (scenario, controller, disturbance or None for the scenario's own).
 RunKey = tuple
 
@@ -123,107 +125,15 @@ def _execute_in_worker(key: RunKey, run_dir: str):
         raise WorkerSimulationError(str(err), err.t_reached) from None
 
 
-# ----------------------------------------------------------------------------------------
-# Worker processes: they die with their parent, and are stopped when it is interrupted
-
-
-def _die_with_parent() -> bool:
-    """Ask the kernel to SIGKILL this process when its parent dies (Linux
-    ``prctl(PR_SET_PDEATHSIG, SIGKILL)``); False where that is not available."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        import ctypes
-        import signal
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        PR_SET_PDEATHSIG = 1
-        return libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
-    except (OSError, AttributeError, TypeError):
-        return False
-
-
-def _watch_parent(parent_pid: int, period: float = 0.5) -> None:
-    """Exit as soon as the parent is gone (this process re-parented): the fallback of
-    :func:`_die_with_parent`."""
-    while os.getppid() == parent_pid:
-        time.sleep(period)
-    os._exit(1)
-
-
-def _worker_init(parent_pid: int) -> None:
-    """Initializer of the pool's worker processes: die with the parent (``reproduce``'s
-    process) so that no worker goes on simulating and writing after it was killed; leave
-    Ctrl-C (SIGINT, sent to the whole foreground process group) to the parent, which
-    stops the workers itself."""
-    import signal
-    import threading
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if not _die_with_parent():
-        threading.Thread(target=_watch_parent, args=(parent_pid,),
-                         name="sgo-drake-watch-parent", daemon=True).start()
-    if os.getppid() != parent_pid:  # the parent died before the line above took effect
-        os._exit(1)
-
-
-def _exited(process) -> bool:
-    from multiprocessing.connection import wait
-
-    try:
-        return process.exitcode is not None or bool(wait([process.sentinel], timeout=0))
-    except (OSError, ValueError):  # the process object is closed
-        return True
-
-
-def _wait_exited(processes, timeout: float) -> list:
-    """Wait up to ``timeout`` s for ``processes`` to exit; return those still running."""
-    from multiprocessing.connection import wait
-
-    deadline = time.monotonic() + timeout
-    running = [p for p in processes if not _exited(p)]
-    while running and (left := deadline - time.monotonic()) > 0:
-        try:
-            wait([p.sentinel for p in running], timeout=left)
-        except (OSError, ValueError):
-            time.sleep(0.05)
-        running = [p for p in running if not _exited(p)]
-    return running
-
-
-def _stop_pool(pool, grace: float = 2.0) -> None:
-    """Stop a process pool now: cancel what has not started, SIGTERM the workers (SIGKILL
-    those still running ``grace`` s later) and wait for them to exit, so that nothing
-    writes into the output any more when this returns."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in processes:
-        try:
-            p.terminate()
-        except (OSError, ValueError, AttributeError):
-            pass
-    for p in _wait_exited(processes, grace):
-        try:
-            p.kill()
-        except (OSError, ValueError, AttributeError):
-            pass
-    _wait_exited(processes, grace)
-
-
 def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
                   metrics: dict, report) -> None:
     """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``.
 
     On any exception (a failed run, KeyboardInterrupt, :class:`Interrupted`) the pool is
-    stopped (:func:`_stop_pool`) before the exception goes on, so the caller can remove
+    stopped (:func:`~sgo_drake.workers.stop_pool`) before the exception goes on, so the caller can remove
     the temporary output knowing no worker still writes into it.
     """
-    import multiprocessing
-
-    ctx = multiprocessing.get_context("spawn")
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_worker_init,
-        initargs=(os.getpid(),))
+    pool = spawn_pool(workers)
     try:
         futures = {pool.submit(_execute_in_worker, k, dirs[k]): k for k in keys}
         for n, fut in enumerate(concurrent.futures.as_completed(futures), 1):
@@ -237,7 +147,7 @@ def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
                                       err.t_reached) from None
             report(n, key, wall)
     except BaseException:
-        _stop_pool(pool)
+        stop_pool(pool)
         raise
     pool.shutdown(wait=True)
 

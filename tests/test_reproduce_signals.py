@@ -264,8 +264,8 @@ def test_reproduce_outside_the_main_thread_sets_no_handler(tmp_path, monkeypatch
 def test_worker_initializer_asks_to_die_with_the_parent():
     """The initializer leaves Ctrl-C to the parent and, on Linux, has the kernel SIGKILL
     the worker when the parent dies (read back with PR_GET_PDEATHSIG)."""
-    code = ("import ctypes, os, signal, sys; from sgo_drake.reproduction import _worker_init; "
-            "_worker_init(os.getppid()); v = ctypes.c_int(-1); linux = "
+    code = ("import ctypes, os, signal, sys; from sgo_drake.workers import worker_init; "
+            "worker_init(os.getppid()); v = ctypes.c_int(-1); linux = "
             "sys.platform.startswith('linux'); "
             "linux and ctypes.CDLL(None).prctl(2, ctypes.byref(v)); "
             "print(signal.getsignal(signal.SIGINT) is signal.SIG_IGN, v.value)")

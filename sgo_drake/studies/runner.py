@@ -217,14 +217,9 @@ def _rows_in_process(tasks):
 
 
 def _rows_local_pool(tasks, workers: int):
-    import multiprocessing
+    from sgo_drake.workers import spawn_pool, stop_pool
 
-    from sgo_drake.reproduction import _stop_pool, _worker_init
-
-    ctx = multiprocessing.get_context("spawn")
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_worker_init,
-        initargs=(os.getpid(),))
+    pool = spawn_pool(workers)
     try:
         futures = [pool.submit(execute_run, t) for t in tasks]
         for fut in concurrent.futures.as_completed(futures):
@@ -235,7 +230,7 @@ def _rows_local_pool(tasks, workers: int):
                                    "written so far are kept: run again with --resume to "
                                    "continue") from None
     except BaseException:
-        _stop_pool(pool)
+        stop_pool(pool)
         raise
     pool.shutdown(wait=True)
 
@@ -433,14 +428,10 @@ class _BatchEngine:
             self.client = scheduler if isinstance(scheduler, Client) else \
                 stack.enter_context(Client(scheduler))
         elif workers > 1:
-            import multiprocessing
+            from sgo_drake.workers import spawn_pool, stop_pool
 
-            from sgo_drake.reproduction import _stop_pool, _worker_init
-
-            self.pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_worker_init, initargs=(os.getpid(),))
-            stack.callback(_stop_pool, self.pool)
+            self.pool = spawn_pool(workers)
+            stack.callback(stop_pool, self.pool)
 
     def rows(self, tasks):
         if self.client is not None:
