@@ -103,9 +103,9 @@ def _failure(err: BaseException, stage: str) -> tuple:
 
 
 def _controller_names():
-    from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS
+    from sgo_drake.catalog import CONTROLLER_NAMES  # no pydrake: --help starts fast
 
-    return sorted(DESCENT_CONTROLLERS)
+    return sorted(CONTROLLER_NAMES)
 
 
 def _json_safe(value):
@@ -220,7 +220,7 @@ def _cmd_simulate(args) -> int:
     meshcat, config = _live_view(args, config)
     args.stage = "run"
     result, metrics = run(config, allow_long=args.allow_long, progress=args.progress,
-                          meshcat=meshcat)
+                          meshcat=meshcat, backend=args.backend)
     summary = {"scenario": config.scenario_name, "controller": config.controller,
                "plant": config.plant, "target": config.scenario.target,
                "disturbance": config.scenario.disturbance.kind,
@@ -275,7 +275,7 @@ def _cmd_compare(args) -> int:
     check_output_dir(args.out, args.force)
     args.stage = "run"
     results, metrics = compare(config, args.controllers, allow_long=args.allow_long,
-                               progress=args.progress)
+                               progress=args.progress, backend=args.backend)
     from sgo_drake.analysis.metrics import wall_clock_metrics
     from sgo_drake.plotting import comparison_figure, save_figure
     from sgo_drake.scenarios import comparison_markdown
@@ -343,7 +343,8 @@ def _cmd_reproduce(args) -> int:
     _probe_output(args.out)
     check_output_dir(args.out, args.force)  # reproduce takes over this reservation
     args.stage = "run"  # reproduce checks its options before any simulation (exit 2)
-    claims = reproduce(args.out, only=args.only, jobs=args.jobs, force=args.force)
+    claims = reproduce(args.out, only=args.only, jobs=args.jobs, force=args.force,
+                       backend=args.backend)
     held = sum(c.holds for c in claims)
     for c in claims:
         print(f"  [{'yes' if c.holds else 'no '}] {c.paper}: {c.claim}: {c.ours:.4g} {c.unit}")
@@ -446,8 +447,19 @@ def _version_text() -> str:
     return f"sgo-drake {__version__} (drake {drake}, Python {sys.version.split()[0]})"
 
 
+def _add_backend(sub_parser) -> None:
+    from sgo_drake.catalog import BACKENDS
+
+    sub_parser.add_argument(
+        "--backend", choices=BACKENDS, default="compiled",
+        help="compiled (default): the loop's continuous laws fused into C++ "
+             "SymbolicVectorSystems, derived from the same LeafSystems; python: the "
+             "diagram as built. Same integrator, same signals; metrics.json's run block "
+             "says which ran")
+
+
 def make_parser() -> argparse.ArgumentParser:
-    from sgo_drake.scenarios import SCENARIOS
+    from sgo_drake.catalog import SCENARIOS  # no pydrake: --help starts fast
 
     parser = _Parser(
         prog="sgo-drake",
@@ -489,6 +501,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="show the rig live in Meshcat (a local server on 127.0.0.1; the URL "
                           "is printed) while the run goes, paced at real time unless "
                           "simulator_config.target_realtime_rate says otherwise")
+    _add_backend(sim)
     sim.set_defaults(func=_cmd_simulate)
 
     cmp_ = sub.add_parser(
@@ -517,6 +530,7 @@ def make_parser() -> argparse.ArgumentParser:
                       help="simulated time in seconds, > 0 (default: the scenario's)")
     _add_run_options(cmp_)
     _add_allow_long(cmp_)
+    _add_backend(cmp_)
     cmp_.set_defaults(func=_cmd_compare)
 
     lin = sub.add_parser(
@@ -571,6 +585,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="parallel processes (default min(2, cores))")
     rep.add_argument("--force", action="store_true",
                      help="replace --out if it exists and is not empty")
+    _add_backend(rep)
     rep.set_defaults(func=_cmd_reproduce)
 
     drw = sub.add_parser(
@@ -622,7 +637,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
         command, debug = args.command, debug or args.debug
         args.stage = "input"
-        with _signals_as_exceptions():
+        with _signals_as_exceptions(), _warnings_as_lines(command):
             return args.func(args)
     except KeyboardInterrupt:
         return _report(command, debug, EXIT_INTERRUPTED, "interrupted (no output written)")
@@ -651,6 +666,24 @@ def _report(command, debug: bool, code: int, message: str) -> int:
     prefix = f"sgo-drake {command}" if command else "sgo-drake"
     print(_one_line(f"{prefix}: {message}"), file=sys.stderr, flush=True)
     return code
+
+
+def _warnings_as_lines(command):
+    """Within the command, a warning (e.g. the compiled backend's fallback to the Python
+    diagram) is one line on stderr; ``catch_warnings`` restores the caller's handler."""
+    import contextlib
+    import warnings
+
+    @contextlib.contextmanager
+    def scope():
+        with warnings.catch_warnings():
+            def show(message, category, filename, lineno, file=None, line=None):
+                print(_one_line(f"sgo-drake {command}: warning: {message}"),
+                      file=sys.stderr, flush=True)
+            warnings.showwarning = show
+            yield
+
+    return scope()
 
 
 def _signals_as_exceptions():

@@ -92,13 +92,13 @@ def run_name(config) -> str:
     return f"{config.scenario_name}-{config.controller}-{config.scenario.disturbance.kind}"
 
 
-def _execute(key: RunKey, run_dir: str):
+def _execute(key: RunKey, run_dir: str, backend: str = "compiled"):
     """Worker: run one configuration, write its files, return (result, metrics, wall)."""
     from sgo_drake.scenarios import dump_run_config, run
 
     start = time.perf_counter()
     config = run_config(key)
-    result, metrics = run(config)
+    result, metrics = run(config, backend=backend)
     out = Path(run_dir)
     out.mkdir(parents=True, exist_ok=True)
     result.write_csv(out / "signals.csv")
@@ -115,18 +115,18 @@ class WorkerSimulationError(Exception):
         self.message, self.t_reached = message, t_reached
 
 
-def _execute_in_worker(key: RunKey, run_dir: str):
+def _execute_in_worker(key: RunKey, run_dir: str, backend: str = "compiled"):
     """:func:`_execute` for a process pool: simulation errors come back picklable."""
     from sgo_drake.analysis.simulate import SimulationError
 
     try:
-        return _execute(key, run_dir)
+        return _execute(key, run_dir, backend)
     except SimulationError as err:
         raise WorkerSimulationError(str(err), err.t_reached) from None
 
 
 def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
-                  metrics: dict, report) -> None:
+                  metrics: dict, report, backend: str = "compiled") -> None:
     """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``.
 
     On any exception (a failed run, KeyboardInterrupt, :class:`Interrupted`) the pool is
@@ -135,7 +135,7 @@ def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
     """
     pool = spawn_pool(workers)
     try:
-        futures = {pool.submit(_execute_in_worker, k, dirs[k]): k for k in keys}
+        futures = {pool.submit(_execute_in_worker, k, dirs[k], backend): k for k in keys}
         for n, fut in enumerate(concurrent.futures.as_completed(futures), 1):
             key = futures[fut]
             try:
@@ -425,8 +425,10 @@ def default_jobs() -> int:
 
 
 def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
-              progress=sys.stderr) -> list:
+              progress=sys.stderr, backend: str = "compiled") -> list:
     """Run the figures ``only`` (default all) into ``out_dir`` atomically; return the claims.
+
+    ``backend``: how each run simulates (``simulate``'s ``backend``: compiled or python).
 
     Raises ValueError (bad names, a dangerous ``out_dir``), FileExistsError (non-empty
     ``out_dir`` without ``force``; :class:`~sgo_drake.output.OutputLockedError` if another
@@ -452,6 +454,9 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
     if bad:
         raise ValueError(f"figure {bad[0]!r} is invalid: allowed values are "
                          f"{', '.join(FIGURES)}")
+    from sgo_drake.catalog import check_backend
+
+    check_backend(backend)
     jobs = default_jobs() if jobs is None else int(jobs)
     if jobs < 1:
         raise ValueError(f"--jobs = {jobs} is invalid: allowed range is [1, inf)")
@@ -476,10 +481,10 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
 
             if jobs > 1 and total > 1 and (os.cpu_count() or 1) > 1:
                 _run_parallel(keys, dirs, min(jobs, total), configs, results, metrics,
-                              report)
+                              report, backend)
             else:
                 for n, key in enumerate(keys, 1):
-                    results[key], metrics[key], wall = _execute(key, dirs[key])
+                    results[key], metrics[key], wall = _execute(key, dirs[key], backend)
                     report(n, key, wall)
             claims = []
             for name in names:
@@ -496,5 +501,6 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
                 "runs": {run_name(configs[k]): {kk: _json_safe(v)
                                                 for kk, v in metrics[k].items()}
                          for k in keys},
-                "wall_time_s": wall_time, "jobs": jobs}, indent=2) + "\n")
+                "wall_time_s": wall_time, "jobs": jobs, "backend": backend},
+                indent=2) + "\n")
     return claims

@@ -8,80 +8,17 @@ simulates and measures.
 
 from __future__ import annotations
 
+import collections
 import math
 import re
 from dataclasses import dataclass, field, replace
 
+# the table of named runs lives in the pydrake-free catalog (the CLI's parser reads it)
+from sgo_drake.catalog import (DEFAULT_PLANT, EXPERIMENT_NON_IDEALITIES,  # noqa: F401
+                               SCENARIOS, ScenarioSpec)
 from sgo_drake.params import (DisturbanceParams, ParameterTypeError, Scenario, SgoParams,
                               YamlInputError, check_choice, dump_yaml, load_yaml, parse_yaml,
                               read_yaml_text)
-
-
-@dataclass(frozen=True)
-class ScenarioSpec:
-    """A named run: which phase it exercises and its defaults."""
-
-    phase: str  # "descent", "landing" or "mission"
-    target: str
-    t_final: float
-    description: str
-    disturbance: str = "none"
-    h: float = 1.0
-    overrides: tuple = ()  # KEY=VALUE assignments that make the scenario what it is
-
-
-SCENARIOS = {
-    "descent-moon": ScenarioSpec(
-        "descent", "moon", 1.1,
-        "lunar descent from rest at h = 1 m (paper Section 4.1, Figs. 3, 4, 6); touchdown "
-        "would be at 1.107 s"),
-    "descent-mars": ScenarioSpec(
-        "descent", "mars", 0.73,
-        "Martian descent from rest at h = 1 m (paper Section 4.1, Figs. 3, 5, 7); touchdown "
-        "would be at 0.733 s"),
-    "landing-moon": ScenarioSpec(
-        "landing", "moon", 1.0,
-        "lunar landing buffering from touchdown at sqrt(2 a_r h) = 1.807 m/s (paper Section "
-        "4.2, Fig. 8); full plant"),
-    "landing-mars": ScenarioSpec(
-        "landing", "mars", 1.0,
-        "Martian landing buffering from touchdown at 2.729 m/s (paper Section 4.2, Fig. 9); "
-        "full plant"),
-    "mission-moon": ScenarioSpec(
-        "mission", "moon", 2.2,
-        "lunar drop from rest at h = 1 m: descent, touchdown found by a witness at 1.107 s, "
-        "landing; full plant"),
-    "mission-mars": ScenarioSpec(
-        "mission", "mars", 1.8,
-        "Martian drop from rest at h = 1 m: descent, touchdown at 0.733 s, landing; full plant"),
-}
-
-#: The physical experiment's non-idealities, assumed for the buffer test (paper Section 5A):
-#: a 30 ms valve lag, 5 kHz control, speed noise 1e-4 rad/s, load-cell noise 0.5 N.
-EXPERIMENT_NON_IDEALITIES = (
-    "pam.pressure_time_constant=0.03", "sensors.sample_period=2.0e-4",
-    "sensors.omega_noise_std=1.0e-4", "sensors.force_noise_std=0.5",
-    "sensors.acceleration_source=filtered")
-
-SCENARIOS.update({
-    "buffer-test-moon": ScenarioSpec(
-        "landing", "moon", 1.0,
-        "paper Section 5A tray test (Fig. 11a): 45 kg tray, F_s = 367.5 N, impact from "
-        "h = 1 m, with assumed experiment non-idealities (30 ms valve lag, 5 kHz control, "
-        "sensor noise)", overrides=EXPERIMENT_NON_IDEALITIES),
-    "buffer-test-mars": ScenarioSpec(
-        "landing", "mars", 1.0,
-        "paper Section 5A tray test (Fig. 11b): 45 kg tray, F_s = 273.42 N, impact from "
-        "h = 1 m, with the same assumed non-idealities", overrides=EXPERIMENT_NON_IDEALITIES),
-    "rejection-moon": ScenarioSpec(
-        "landing", "moon", 3.0,
-        "paper Section 5B (Fig. 12): constant-force hold of the load resting on the support "
-        "at its static sag under a seeded irregular force on the load, 20 N peak",
-        disturbance="irregular", h=0.0, overrides=("scenario.start=rest",)),
-})
-
-#: Default plant of each phase: the paper's descent runs use eq. 7, landing needs the rig.
-DEFAULT_PLANT = {"descent": "reduced", "landing": "full", "mission": "full"}
 
 
 @dataclass(frozen=True)
@@ -358,8 +295,30 @@ def landing_pam_law(config: RunConfig) -> str:
     return config.pam_law if config.controller == "pdtrc" else "pdt"
 
 
-def build(config: RunConfig, log_period: float = 1e-3, meshcat=None):
-    """The closed loop of ``config`` (``meshcat``: a live rig view, see the builders)."""
+#: Built loops by (params.yaml text, log period): a run repeated in one process (a
+#: benchmark, an optimiser revisiting a point) reuses the loop and its compiled copy.
+_BUILT = collections.OrderedDict()
+_BUILT_SIZE = 8
+
+
+def build(config: RunConfig, log_period: float = 1e-3, meshcat=None, cache: bool = True):
+    """The closed loop of ``config`` (``meshcat``: a live rig view, see the builders).
+
+    With ``cache`` (and no ``meshcat``) the last few loops built are kept by their
+    resolved parameters: building the same run again returns the same ClosedLoop, whose
+    compiled copy (``simulate(backend="compiled")``) is then reused too.
+    """
+    if cache and meshcat is None:
+        key = (dump_run_config(config), float(log_period))
+        loop = _BUILT.get(key)
+        if loop is None:
+            loop = build(config, log_period, cache=False)
+            _BUILT[key] = loop
+            while len(_BUILT) > _BUILT_SIZE:
+                _BUILT.popitem(last=False)
+        else:
+            _BUILT.move_to_end(key)
+        return loop
     spec = SCENARIOS[config.scenario_name]
     if spec.phase == "descent":
         from sgo_drake.diagrams.descent import build_descent
@@ -380,14 +339,15 @@ def build(config: RunConfig, log_period: float = 1e-3, meshcat=None):
 
 
 def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False,
-        budget=None, progress=None, meshcat=None):
+        budget=None, progress=None, meshcat=None, backend: str = "compiled"):
     """Build, simulate and measure ``config``. Returns (result, metrics).
 
     ``t_final`` is checked against the run budget before anything is built
     (:func:`check_budget`; ``allow_long`` lifts it); ``budget`` (a ``RunBudget``) and
     ``allow_long`` go to :func:`~sgo_drake.analysis.simulate.simulate`, and so does
     ``progress`` (None: a progress line only when stderr is a terminal). ``meshcat``: a
-    pydrake ``Meshcat`` that shows the rig live while it runs.
+    pydrake ``Meshcat`` that shows the rig live while it runs. ``backend``: ``simulate``'s
+    (compiled, the default, or python).
 
     ``metrics`` are results of the model only; the machine-dependent numbers (wall time,
     real-time factor, QP solves slower than the period) are
@@ -399,7 +359,8 @@ def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False
 
     check_budget(config, allow_long, budget)
     closed_loop = build(config, log_period, meshcat=meshcat)
-    result = simulate(closed_loop, budget=budget, allow_long=allow_long, progress=progress)
+    result = simulate(closed_loop, budget=budget, allow_long=allow_long, progress=progress,
+                      backend=backend)
     phase = SCENARIOS[config.scenario_name].phase
     if phase == "descent":
         metrics = descent_metrics(result, config.params)
@@ -553,10 +514,12 @@ def compare_disturbance(name: str, disturbance: str | None = None) -> str | None
 
 
 def compare(config: RunConfig, controllers=("pdtrc", "ffpid", "ofmpc"), *,
-            allow_long: bool = False, budget=None, progress=None):
+            allow_long: bool = False, budget=None, progress=None,
+            backend: str = "compiled"):
     """Run ``config`` once per controller. Returns ({name: result}, {name: metrics}).
 
-    Each run has its own budget (``budget``, ``allow_long``: see :func:`run`).
+    Each run has its own budget (``budget``, ``allow_long``: see :func:`run`) and runs on
+    ``backend``.
 
     The machine-dependent numbers of each run are
     ``analysis.metrics.wall_clock_metrics(results[name])``.
@@ -565,7 +528,7 @@ def compare(config: RunConfig, controllers=("pdtrc", "ffpid", "ofmpc"), *,
     for name in controllers:
         results[name], metrics[name] = run(replace(config, controller=name),
                                            allow_long=allow_long, budget=budget,
-                                           progress=progress)
+                                           progress=progress, backend=backend)
     return results, metrics
 
 

@@ -382,9 +382,12 @@ def test_bad_option_values_exit_2(argv, fragments, capsys, tmp_path):
 
 
 def test_strict_law_is_stopped_by_the_watchdog_within_10_s(capsys, out):
+    """eq. 20 chatters (steps of ~4e-8 s): on the compiled backend the pace alone would let
+    it run for minutes, so the tiny-step rule stops it."""
     start = time.perf_counter()
     _check(["simulate", "descent-moon", "--set", "descent.law=strict", "--out", out], capsys,
-           1, "sgo-drake simulate: error: the run is too slow", "(no output written)")
+           1, "sgo-drake simulate: error: the run stalled: 100000 integrator steps in a row "
+           "shorter than 1e-07 s", "(no output written)")
     assert time.perf_counter() - start < 10.0
     assert not Path(out).exists()
 

@@ -31,10 +31,12 @@ def test_simulate_writes_the_four_files(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["metrics"]["force_error_max_after_Tp"] < 1.0
     # wall-clock numbers are not results: a block of their own, not among the metrics
-    assert set(metrics["wall_clock"]) == {"wall_time_s", "realtime_factor"}
+    assert set(metrics["wall_clock"]) == {"wall_time_s", "realtime_factor", "compile_time_s"}
     assert metrics["wall_clock"]["wall_time_s"] > 0
-    for key in ("wall_time_s", "realtime_factor"):
+    for key in ("wall_time_s", "realtime_factor", "compile_time_s"):
         assert key not in metrics["metrics"] and key not in metrics["run"]
+    # the run block says which backend ran and which systems stayed Python
+    assert metrics["run"]["backend"] == "compiled" and metrics["run"]["python_systems"] == {}
     config = load_yaml(RunConfig, filename=out / "params.yaml")
     assert config.scenario.disturbance.kind == "d2" and config.scenario.t_final == 0.2
     assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

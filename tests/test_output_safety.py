@@ -332,7 +332,7 @@ def test_reproduce_prints_what_the_reservation_cleaned(tmp_path, monkeypatch):
     import sgo_drake.reproduction as rep
     from sgo_drake.analysis.simulate import SimulationError
 
-    def boom(key, run_dir):
+    def boom(key, run_dir, backend="compiled"):
         raise SimulationError("simulation failed at t = 0 s: test", 0.0)
 
     monkeypatch.setattr(rep, "_execute", boom)

@@ -61,3 +61,26 @@ def test_importing_every_submodule_leaves_the_public_functions_in_place():
     for name in sgo_drake._EXPORTS:
         assert not hasattr(getattr(sgo_drake, name), "__path__"), name  # not a module
         assert type(getattr(sgo_drake, name)).__name__ != "module", name
+
+
+def test_the_catalog_lists_the_registered_controllers_and_the_backends():
+    """The CLI builds its parser from sgo_drake.catalog without pydrake: its names must be
+    the registries' own."""
+    from sgo_drake.catalog import BACKENDS, CONTROLLER_NAMES
+    from sgo_drake.diagrams.compiled import BACKENDS as COMPILED_BACKENDS
+    from sgo_drake.scenarios import controllers_for
+
+    assert sorted(CONTROLLER_NAMES) == controllers_for("mission")
+    assert BACKENDS == COMPILED_BACKENDS == ("compiled", "python")
+
+
+def test_the_cli_parser_is_built_without_pydrake_scipy_or_matplotlib():
+    import subprocess
+    import sys
+
+    code = ("import sys; from sgo_drake.cli import make_parser; make_parser(); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('pydrake', 'scipy', 'matplotlib')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"

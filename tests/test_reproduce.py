@@ -81,7 +81,7 @@ def test_reproduce_failed_run_leaves_nothing(tmp_path, monkeypatch):
     import sgo_drake.reproduction as rep
     from sgo_drake.analysis.simulate import SimulationError
 
-    def boom(key, run_dir):
+    def boom(key, run_dir, backend="compiled"):
         raise SimulationError("simulation failed at t = 0 s: test", 0.0)
 
     monkeypatch.setattr(rep, "_execute", boom)
@@ -123,7 +123,7 @@ def test_worker_simulation_errors_survive_pickling(monkeypatch):
     import sgo_drake.reproduction as rep
     from sgo_drake.analysis.simulate import SimulationError
 
-    def boom(key, run_dir):
+    def boom(key, run_dir, backend="compiled"):
         raise SimulationError("the run diverged: tau became non-finite at t = 0.1 s", 0.1)
 
     monkeypatch.setattr(rep, "_execute", boom)

@@ -168,7 +168,7 @@ def test_reproduce_keeps_an_applications_handler_and_restores_after_failure(tmp_
 
     seen = {}
 
-    def boom(key, run_dir):
+    def boom(key, run_dir, backend="compiled"):
         seen["handler"] = signal.getsignal(signal.SIGTERM)
         raise SimulationError("simulation failed at t = 0 s: test", 0.0)
 
@@ -200,7 +200,7 @@ def test_sigterm_during_reproduce_raises_interrupted_and_leaves_nothing(tmp_path
 
     started = threading.Event()
 
-    def slow(key, run_dir):
+    def slow(key, run_dir, backend="compiled"):
         Path(run_dir).mkdir(parents=True)
         (Path(run_dir) / "signals.csv").write_text("t\n")  # a partial output
         started.set()
@@ -242,7 +242,7 @@ def test_reproduce_outside_the_main_thread_sets_no_handler(tmp_path, monkeypatch
     import sgo_drake.reproduction as rep
     from sgo_drake.analysis.simulate import SimulationError
 
-    def boom(key, run_dir):
+    def boom(key, run_dir, backend="compiled"):
         raise SimulationError("simulation failed at t = 0 s: test", 0.0)
 
     monkeypatch.setattr(rep, "_execute", boom)

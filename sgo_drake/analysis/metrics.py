@@ -53,19 +53,22 @@ def qp_metrics(result) -> dict:
 #: Keys of :func:`wall_clock_metrics`: measured by the machine's clock, so they change from
 #: machine to machine and run to run. They are not results of the model; files keep them
 #: in a separate ``wall_clock`` block, tables in a separate section.
-WALL_CLOCK_KEYS = ("wall_time_s", "realtime_factor") + tuple(
+WALL_CLOCK_KEYS = ("wall_time_s", "realtime_factor", "compile_time_s") + tuple(
     f"{key}{sfx}" for sfx in QP_SIGNAL_SUFFIXES
     for key in ("qp_slow_solves", "qp_solve_time_median_s", "qp_solve_time_max_s"))
 
 
 def wall_clock_metrics(result) -> dict:
-    """Machine-dependent numbers of a run: ``wall_time_s``, ``realtime_factor`` and, for an
+    """Machine-dependent numbers of a run: ``wall_time_s``, ``realtime_factor``,
+    ``compile_time_s`` (compiled backend, when this run compiled its loop) and, for an
     MPC run, ``qp_slow_solves`` (QP solves slower than the control period by wall clock)
     and ``qp_solve_time_median_s``, ``qp_solve_time_max_s`` (sampled at the log period;
     with the suffix ``_landing`` for a mission's landing MPC).
     """
     m = {"wall_time_s": float(result.info["wall_time_s"]),
          "realtime_factor": float(result.info["realtime_factor"])}
+    if "compile_time_s" in result.info:  # the compiled backend's one-off cost
+        m["compile_time_s"] = float(result.info["compile_time_s"])
     for sfx in QP_SIGNAL_SUFFIXES:
         if f"qp_slow_solves{sfx}" not in result:
             continue

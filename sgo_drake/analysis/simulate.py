@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,6 +14,8 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 
 from sgo_drake.analysis.progress import ProgressLine, wants_progress
 from sgo_drake.analysis.watchdog import RunBudget, Watchdog, WatchdogStop
+from sgo_drake.catalog import check_backend
+from sgo_drake.diagrams.compiled import CompileError, compile_loop, root_state_index
 from sgo_drake.diagrams.signals import SIGNAL_UNITS
 from sgo_drake.params import copy_simulator_config
 
@@ -92,7 +95,7 @@ def _derived_signals(signals: dict, closed_loop) -> None:
         signals["observer_error"] = signals["d_hat"] - signals["d_total"]
 
 
-def _descent_touchdown_guard(closed_loop):
+def _descent_touchdown_guard(closed_loop, state_index):
     """For a descent-only loop, ``fn(root_context)`` that ends the run when the load reaches
     the support (x2 < 0): the descent diagram has no landing laws (and the reduced plant no
     support), so what follows is a run past its scenario, not a result."""
@@ -104,8 +107,10 @@ def _descent_touchdown_guard(closed_loop):
     scenario = closed_loop.scenario
     t_ideal = math.sqrt(2.0 * scenario.h / scenario.a_r)  # touchdown of a drop at a_r
 
-    def stop_when(root_context):
-        x2 = body.GetMyContextFromRoot(root_context).get_continuous_state_vector()[0]
+    index = state_index(body)  # x2 is the body's first state
+
+    def stop_when(root_context, x):
+        x2 = x[index]
         if not x2 < 0.0:
             return None
         t = root_context.get_time()
@@ -120,10 +125,56 @@ def _descent_touchdown_guard(closed_loop):
     return stop_when
 
 
+class CompiledBackendFallback(UserWarning):
+    """The compiled backend could not take a loop: it ran on the Python diagram."""
+
+
+def _python_state_index(diagram):
+    def index(system):
+        return root_state_index(diagram, lambda ctx, values: system.GetMyMutableContextFromRoot(
+            ctx).SetContinuousState(values), system.num_continuous_states())
+    return index
+
+
+def _runnable(closed_loop, backend: str):
+    """(diagram, context, logger, state_index, info) of the backend that runs ``closed_loop``;
+    a loop the compiled backend cannot take runs on the Python diagram, with a warning
+    (one line) naming the system and why."""
+    diagram = closed_loop.diagram
+    context = diagram.CreateDefaultContext()
+    diagram.SetRandomContext(context, RandomGenerator(closed_loop.params.sensors.noise_seed))
+    closed_loop.initialize(context)
+    info = dict(backend="python")
+    if backend == "python":
+        return diagram, context, closed_loop.logger, _python_state_index(diagram), info
+    start = time.perf_counter()
+    try:
+        compiled = compile_loop(closed_loop)
+    except CompileError as err:
+        message = f"compiled backend: {err}; running the Python diagram"
+        warnings.warn(message, CompiledBackendFallback, stacklevel=3)
+        info["backend_note"] = message
+        return diagram, context, closed_loop.logger, _python_state_index(diagram), info
+    # the compile (or cache hit) of this call: a ClosedLoop compiles once
+    info.update(backend="compiled", compile_time_s=time.perf_counter() - start,
+                python_systems=dict(compiled.kept))
+    return (compiled.diagram, compiled.context_like(context),
+            compiled.system(closed_loop.logger), compiled.root_state_index, info)
+
+
 def simulate(closed_loop, t_final: float | None = None,
              config: SimulatorConfig | None = None, progress=None,
-             budget: RunBudget | None = None, allow_long: bool = False) -> SimulationResult:
-    """Simulate ``closed_loop`` (a builder's ``ClosedLoop``) from its initial state.
+             budget: RunBudget | None = None, allow_long: bool = False,
+             backend: str = "compiled") -> SimulationResult:
+    r"""Simulate ``closed_loop`` (a builder's ``ClosedLoop``) from its initial state.
+
+    ``backend``: ``"compiled"`` (default) runs a copy of the diagram whose continuous laws
+    are fused into C++ ``SymbolicVectorSystem``\ s derived from the LeafSystems
+    (:mod:`sgo_drake.diagrams.compiled`; compiled once per ClosedLoop and cached), with
+    the hybrid and sampled systems as they are; ``"python"`` runs the diagram as built.
+    Both use the same Simulator, integrator and config, and log the same signals.
+    ``info["backend"]`` says which ran; a loop that cannot compile runs on the Python
+    diagram with a :class:`CompiledBackendFallback` warning saying which system and why.
 
     ``t_final`` and ``config`` default to the scenario's. The context's accuracy is set to
     the config's, so witness functions are isolated to it.
@@ -150,11 +201,8 @@ def simulate(closed_loop, t_final: float | None = None,
             not math.isfinite(t_final) or not t_final > 0:
         raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
     budget.check_t_final(t_final, allow_long)
-    diagram = closed_loop.diagram
-    context = diagram.CreateDefaultContext()
-    seed = closed_loop.params.sensors.noise_seed
-    diagram.SetRandomContext(context, RandomGenerator(seed))
-    closed_loop.initialize(context)
+    check_backend(backend)
+    diagram, context, logger, state_index, backend_info = _runnable(closed_loop, backend)
     simulator = Simulator(diagram, context)
     ApplySimulatorConfig(config, simulator)
     context.SetAccuracy(config.accuracy)
@@ -165,7 +213,7 @@ def simulate(closed_loop, t_final: float | None = None,
         line = ProgressLine(t_final, label=f"sgo-drake ({closed_loop.phase})",
                             t_start=context.get_time())
     watchdog = Watchdog(diagram, budget, t_final=t_final, then=line,
-                        stop_when=_descent_touchdown_guard(closed_loop))
+                        stop_when=_descent_touchdown_guard(closed_loop, state_index))
     simulator.set_monitor(watchdog.monitor)
     start = time.perf_counter()
     try:
@@ -182,7 +230,7 @@ def simulate(closed_loop, t_final: float | None = None,
     if watchdog.reason is not None:
         raise SimulationError(watchdog.reason, context.get_time())
     wall = time.perf_counter() - start
-    log = closed_loop.logger.FindLog(context)
+    log = logger.FindLog(context)
     t = np.array(log.sample_times())
     data = np.array(log.data())
     signals = {"t": t}
@@ -203,5 +251,6 @@ def simulate(closed_loop, t_final: float | None = None,
                 integrator_steps=int(stats.get_num_steps_taken()),
                 derivative_evaluations=int(stats.get_num_derivative_evaluations()),
                 controller=closed_loop.controller, plant=closed_loop.plant.variant,
-                target=scenario.target, disturbance=scenario.disturbance.kind)
+                target=scenario.target, disturbance=scenario.disturbance.kind,
+                **backend_info)
     return SimulationResult(signals=signals, units=units, info=info)

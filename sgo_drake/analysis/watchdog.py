@@ -45,8 +45,12 @@ class RunBudget:
         wall_time_s: wall-clock budget of one run [s].
         stall_s: wall time without one completed integrator step that counts as stalled [s].
         max_steps: integrator steps.
-        min_step_size: steps shorter than this [s] count as tiny ...
-        max_tiny_steps: ... and this many tiny steps in a row count as stalled.
+        min_step_size: steps shorter than this [s] count as tiny (1e-7 s: ten thousand
+            times below the scenarios' 1 ms max step; a chattering law such as eq. 20 with
+            RK3 takes steps of about 4e-8 s, and touchdown isolation only a few short ones)
+            ...
+        max_tiny_steps: ... and this many tiny steps in a row count as stalled (about 2 s
+            of wall time on the compiled backend, whatever the pace).
         assumed_realtime_rate: simulated seconds per wall second assumed by
             :meth:`estimate_wall_time` to refuse a ``t_final`` that cannot fit the budget
             (the measured rates are 1.4 to 2 on a 2-core machine: 1 is conservative).
@@ -55,7 +59,7 @@ class RunBudget:
     wall_time_s: float = 600.0
     stall_s: float = 5.0
     max_steps: int = 50_000_000
-    min_step_size: float = 1e-12
+    min_step_size: float = 1e-7
     max_tiny_steps: int = 100_000
     assumed_realtime_rate: float = 1.0
 
@@ -96,7 +100,9 @@ class Watchdog:
     def __init__(self, system, budget: RunBudget, t_final: float | None = None,
                  state_names=None, then=None, stop_when=None):
         self.system, self.budget, self.then = system, budget, then
-        self.stop_when = stop_when  # fn(root_context) -> reason or None: the run's own end
+        # fn(root_context, x) -> reason or None: the run's own end (x: the root's
+        # continuous state vector, already read for the finiteness check)
+        self.stop_when = stop_when
         self.t_final = t_final
         self._t0 = 0.0
         self.state_names = list(state_names) if state_names is not None else None
@@ -136,14 +142,14 @@ class Watchdog:
         if t - self._progress_t >= budget.min_step_size:
             self._progress_t, self._progress_wall = t, now
         x = context.get_continuous_state_vector().CopyToVector()
-        if x.size and not np.all(np.isfinite(x)):
+        if x.size and not math.isfinite(x.dot(x)):  # NaN and inf propagate: a cheap test
             bad = np.nonzero(~np.isfinite(x))[0]
             names = ([self.state_names[i] for i in bad] if self.state_names
                      and len(self.state_names) == x.size else [f"x[{i}]" for i in bad])
             return self._fail(f"the run diverged: state {', '.join(names[:4])} became "
                               f"non-finite at t = {t:.6g} s")
         if self.stop_when is not None:
-            reason = self.stop_when(context)
+            reason = self.stop_when(context, x)
             if reason is not None:
                 return self._fail(reason)
         if now - self._progress_wall > budget.stall_s:

@@ -1,14 +1,15 @@
 """The full drop mission: descent from rest at h, touchdown, landing buffering.
 
 ``build_mission`` wires the whole rig (full plant) with both phases' controllers running
-side by side and a :class:`~sgo_drake.systems.phase_supervisor.PhaseSupervisor` (witness
-mode) routing their commands::
+side by side and a :class:`~sgo_drake.systems.phase_supervisor.PhaseSupervisor` (input
+mode) routing their commands by the phase of a touchdown detector (a PhaseSupervisor in
+detect mode)::
 
     DescentReference --> descent controller --> tau_descent --+
                          (PAM held at u0)   --> u0         --+--> PhaseSupervisor --> tau -->
     landing controller ----------------------> tau_landing  --+    [Saturation] --> plant
                        ----------------------> u_landing    --+--> pressure_command --> plant
-    plant x2 --> PhaseSupervisor (witness: x2 crossing 0 downward = touchdown)
+    plant x2 --> touchdown_detector (witness: x2 crossing 0 downward) --> phase_command
 
 Both controllers see the same measurements and the same applied torque from t = 0, so the
 landing controller's states (observer, integrators, MPC estimate) are warm at touchdown.
@@ -90,7 +91,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     The run starts at the descent equilibrium (``plant.descent_equilibrium``; a 1 g hang
     if ``scenario.start == "hang"`` where the scenario has that field). Returns a
     :class:`ClosedLoop` with phase ``"mission"``; ``systems["supervisor"]`` is the
-    PhaseSupervisor (its ``touchdown_time(context)`` reads the switch time).
+    routing PhaseSupervisor (input mode), fed by ``systems["touchdown_detector"]`` (detect
+    mode: its ``touchdown_time(context)`` reads the switch time) unless ``fixed_phase``.
     Logged, besides the landing run's signals: ``omega_ref``, ``tau_descent``,
     ``tau_landing`` (the two laws' commands before routing), ``u_landing``, ``phase``
     (0 descent, 1 landing); controller extras that both phases log get a ``_landing``
@@ -168,11 +170,15 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                          "pressure_hold_landing", systems, initializers)
 
     # -- the switch -------------------------------------------------------------------
+    # touchdown detection (witness, discrete state) apart from the routing (a stateless
+    # law): the compiled backend evaluates the routing in C++ with the rest of the loop
+    sup = builder.AddNamedSystem("supervisor", PhaseSupervisor(mode="input"))
     if fixed_phase is None:
-        sup = builder.AddNamedSystem("supervisor", PhaseSupervisor(mode="witness"))
-        builder.Connect(ph.outputs["x2"], sup.GetInputPort("x2"))
+        detector = builder.AddNamedSystem("touchdown_detector", PhaseSupervisor(mode="detect"))
+        builder.Connect(ph.outputs["x2"], detector.GetInputPort("x2"))
+        builder.Connect(detector.GetOutputPort("phase"), sup.GetInputPort("phase_command"))
+        systems["touchdown_detector"] = detector
     else:
-        sup = builder.AddNamedSystem("supervisor", PhaseSupervisor(mode="input"))
         builder.ExportInput(sup.GetInputPort("phase_command"), "phase_command")
     systems["supervisor"] = sup
     builder.Connect(tau_descent, sup.GetInputPort("tau_descent"))
@@ -235,8 +241,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
 
 
 def touchdown_time(closed_loop, root_context):
-    """The supervisor's switch time [s] in a mission's ``root_context`` (None before it)."""
-    sup = closed_loop.systems["supervisor"]
-    return sup.touchdown_time(sup.GetMyContextFromRoot(root_context))
+    """The detector's switch time [s] in a mission's ``root_context`` (None before it)."""
+    detector = closed_loop.systems["touchdown_detector"]
+    return detector.touchdown_time(detector.GetMyContextFromRoot(root_context))
 
 

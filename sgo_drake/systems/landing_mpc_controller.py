@@ -345,6 +345,10 @@ class LandingMpcController(MpcLeafSystem):
                  pressure_time_constant: float = 0.0,
                  solver_options: SolverOptions | None = None):
         super().__init__()
+        self._arguments = dict(
+            rig=rig, support=support, mpc=mpc, limits=limits, operating_point=operating_point,
+            initial_torque=initial_torque, initial_pressure=initial_pressure, gated=gated,
+            pressure_time_constant=pressure_time_constant, solver_options=solver_options)
         name = "LandingMpcController"
         expect_instances(name, ("rig", rig, RigParams), ("support", support, SupportParams),
                          ("mpc", mpc, LandingOfMpcParams), ("limits", limits, ActuatorLimits))

@@ -183,6 +183,13 @@ class MpcLeafSystem(LeafSystem):
     def _estimate(context):
         return context.get_discrete_state(_ESTIMATE).get_value()
 
+    def fresh_copy(self):
+        """An equal, unconnected controller for another diagram (a float-only Python
+        system has no scalar converter, so Drake's ``Clone`` cannot copy it)."""
+        copy = type(self)(**self._arguments)
+        copy.set_name(self.get_name())
+        return copy
+
     @staticmethod
     def _stats(context):
         return context.get_discrete_state(_STATS).get_value()
@@ -277,6 +284,8 @@ class OutputFeedbackMpcController(MpcLeafSystem):
                  initial_torque: float | None = None,
                  solver_options: SolverOptions | None = None):
         super().__init__()
+        self._arguments = dict(rig=rig, mpc=mpc, limits=limits, initial_omega=initial_omega,
+                               initial_torque=initial_torque, solver_options=solver_options)
         expect_instances("OutputFeedbackMpcController", ("rig", rig, RigParams),
                          ("mpc", mpc, OfMpcParams), ("limits", limits, ActuatorLimits))
         self.rig = rig

@@ -9,7 +9,10 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake._scalar import ite
 
-PHASE_SUPERVISOR_MODES = ("witness", "input")
+PHASE_SUPERVISOR_MODES = ("witness", "input", "detect")
+
+#: the modes whose phase is discrete state switched by the touchdown witness
+WITNESS_MODES = ("witness", "detect")
 
 #: Phase values on the ``phase`` output (and in the witness-mode state).
 DESCENT, LANDING = 0, 1
@@ -56,18 +59,28 @@ def PhaseSupervisor_(T):
         ``phase_command`` (``>= 0.5`` means landing), so a diagram with the phase fixed can
         be linearised.
 
+        ``mode="detect"``: the witness mode's touchdown detection alone (input ``x2``,
+        output ``phase``, no routing ports). The mission wires it into an ``input``-mode
+        supervisor: the hybrid part (state, witness, events) is one small Python system and
+        the routing a stateless law, which the compiled backend evaluates in C++ with the
+        rest of the loop (``sgo_drake.diagrams.compiled``). The same phase, switched at the
+        same instant, as ``witness`` mode.
+
         Input ports:
-            x2 (m): load position, 0 at first contact (``witness`` only; no feedthrough).
+            x2 (m): load position, 0 at first contact (``witness``, ``detect``; no
+                feedthrough).
             phase_command (-): 0 descent, 1 landing (``input`` only).
-            tau_descent, tau_landing (N m): torque commands of the two phases.
-            pressure_descent, pressure_landing (bar): PAM commands of the two phases.
+            tau_descent, tau_landing (N m): torque commands of the two phases (not in
+                ``detect``).
+            pressure_descent, pressure_landing (bar): PAM commands of the two phases (not
+                in ``detect``).
 
         Output ports:
             tau (N m): routed torque (feedthrough of tau_descent and tau_landing, and of
-                phase_command in ``input`` mode).
+                phase_command in ``input`` mode; not in ``detect``).
             pressure_command (bar): routed pressure (feedthrough of the pressure inputs and
-                of phase_command in ``input`` mode).
-            phase (-): 0 or 1 (state only in ``witness`` mode; feedthrough of
+                of phase_command in ``input`` mode; not in ``detect``).
+            phase (-): 0 or 1 (state only in ``witness`` and ``detect``; feedthrough of
                 phase_command in ``input`` mode).
         """
 
@@ -76,12 +89,12 @@ def PhaseSupervisor_(T):
             if mode not in PHASE_SUPERVISOR_MODES:
                 raise ValueError(f"PhaseSupervisor mode = {mode!r} is invalid: allowed values "
                                  f"are {', '.join(PHASE_SUPERVISOR_MODES)}")
-            if mode == "witness" and T is not float:
-                raise ValueError(f"PhaseSupervisor mode = 'witness' supports float only, not "
+            if mode in WITNESS_MODES and T is not float:
+                raise ValueError(f"PhaseSupervisor mode = {mode!r} supports float only, not "
                                  f"{T.__name__}: use mode = 'input' (phase on an input port) "
                                  "for AutoDiffXd, Expression or Linearize")
             self.mode = mode
-            if mode == "witness":
+            if mode in WITNESS_MODES:
                 self.x2_port = self.DeclareVectorInputPort("x2", 1)
                 self.phase_state_index = self.DeclareDiscreteState(
                     np.array([float(DESCENT), math.nan]))
@@ -94,6 +107,10 @@ def PhaseSupervisor_(T):
             else:
                 self.phase_command_port = self.DeclareVectorInputPort("phase_command", 1)
                 phase_ticket = self.input_port_ticket(self.phase_command_port.get_index())
+            if mode == "detect":
+                self.phase_port = self.DeclareVectorOutputPort("phase", 1, self._calc_phase,
+                                                               {phase_ticket})
+                return
             self.tau_descent_port = self.DeclareVectorInputPort("tau_descent", 1)
             self.tau_landing_port = self.DeclareVectorInputPort("tau_landing", 1)
             self.pressure_descent_port = self.DeclareVectorInputPort("pressure_descent", 1)
@@ -113,11 +130,18 @@ def PhaseSupervisor_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.mode, converter=converter)
 
+        def fresh_copy(self):
+            """An equal, unconnected supervisor for another diagram (Drake's ``Clone``
+            converts through AutoDiffXd, which the witness modes refuse)."""
+            copy = Impl(self.mode)
+            copy.set_name(self.get_name())
+            return copy
+
         # -- phase --------------------------------------------------------------------
 
         def _landing_condition(self, context):
             """True (or a Formula) in the landing phase."""
-            if self.mode == "witness":
+            if self.mode in WITNESS_MODES:
                 return self._phase_value(context) >= 0.5
             return self.phase_command_port.Eval(context)[0] >= 0.5
 
@@ -132,7 +156,7 @@ def PhaseSupervisor_(T):
             constant: drake 1.51 ``Linearize`` crashes (SIGSEGV) on an output whose
             derivatives are empty. For floats and Expressions it is an exact 0.
             """
-            if self.mode == "witness":
+            if self.mode in WITNESS_MODES:
                 return 0.0
             return 0.0 * self.phase_command_port.Eval(context)[0]
 
@@ -161,17 +185,17 @@ def PhaseSupervisor_(T):
             context.SetDiscreteState(self.phase_state_index, np.array([float(phase), value]))
 
         def _require_witness(self, what):
-            if self.mode != "witness":
-                raise ValueError(f"PhaseSupervisor.{what} needs mode = 'witness', not "
+            if self.mode not in WITNESS_MODES:
+                raise ValueError(f"PhaseSupervisor.{what} needs mode = 'witness' or 'detect', not "
                                  f"{self.mode!r} (the phase is the phase_command input)")
 
-        # -- witness and events (mode "witness") -------------------------------------
+        # -- witness and events (modes "witness", "detect") ---------------------------
 
         def _witness_value(self, context):
             return self.x2_port.Eval(context)[0]
 
         def DoGetWitnessFunctions(self, context):
-            if self.mode == "witness" and self._phase_value(context) < 0.5:
+            if self.mode in WITNESS_MODES and self._phase_value(context) < 0.5:
                 return [self._touchdown_witness]
             return []
 

@@ -32,6 +32,8 @@ class RigMeshcatPublisher(LeafSystem):
                  drop_height: float = 1.0, period: float = 1.0 / 32,
                  phase_kind: str = "mission"):
         super().__init__()
+        self._arguments = dict(meshcat=meshcat, signal_names=signal_names, geometry=geometry,
+                               drop_height=drop_height, period=period, phase_kind=phase_kind)
         names = list(signal_names)
         missing = [n for n in REQUIRED if n not in names]
         if missing:
@@ -52,6 +54,14 @@ class RigMeshcatPublisher(LeafSystem):
         set_pose(meshcat, top, 0)
         set_camera(meshcat, top)
         self.poses = []
+
+    def fresh_copy(self):
+        """The same publisher for another diagram (the compiled backend's copy), sharing
+        ``poses`` with this one."""
+        copy = RigMeshcatPublisher(**self._arguments)
+        copy.set_name(self.get_name())
+        copy.poses = self.poses
+        return copy
 
     def _table(self, rows, names, drum) -> PoseTable:
         signals = {n: rows[:, i] for i, n in enumerate(names)}

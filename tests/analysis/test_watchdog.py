@@ -69,12 +69,13 @@ def test_a_healthy_run_is_not_stopped():
 
 
 def test_the_strict_law_with_an_error_controlled_integrator_stops_as_too_slow():
-    """eq. 20 chatters: RK3 takes steps of ~4e-8 s; the pace projects hours."""
+    """eq. 20 chatters: RK3 takes steps of ~4e-8 s; on the Python diagram the pace projects
+    hours (the compiled backend's pace projects minutes, within the budget: it would run)."""
     loop = build(resolve_run("descent-moon", overrides=["descent.law=strict"]))
     start = time.perf_counter()
     with pytest.raises(SimulationError, match=r"the run is too slow: .* over the wall-clock "
                                               r"budget of 600 s"):
-        simulate(loop, budget=RunBudget(stall_s=1.0))
+        simulate(loop, budget=RunBudget(stall_s=1.0), backend="python")
     assert time.perf_counter() - start < 10.0
 
 

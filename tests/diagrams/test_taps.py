@@ -36,8 +36,12 @@ def test_taps_export_u_and_y_and_zero_injections_change_nothing(moon):
     assert y[0] == pytest.approx(0.0, abs=1e-9)  # F_p = F_s at the rest
     assert y[1] == 0.0
     plain = build_landing(params, scenario, start="rest")
-    a, b = simulate(plain, t_final=0.05), simulate(tapped, t_final=0.05)
+    # bit for bit on the Python diagrams; the compiled backend fuses each loop's laws into
+    # one expression, whose sums Drake orders its own way: equal to rounding there
+    a, b = (simulate(loop, t_final=0.05, backend="python") for loop in (plain, tapped))
     np.testing.assert_array_equal(a["F_p"], b["F_p"])
+    a, b = (simulate(loop, t_final=0.05, backend="compiled") for loop in (plain, tapped))
+    np.testing.assert_allclose(a["F_p"], b["F_p"], rtol=0.0, atol=1e-8)  # N
 
 
 def test_an_injection_adds_at_its_tap_point(moon):

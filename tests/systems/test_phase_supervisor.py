@@ -55,6 +55,49 @@ def test_input_mode_ports_and_feedthrough():
     assert sys.CreateDefaultContext().num_total_states() == 0
 
 
+def test_detect_mode_is_the_witness_alone_and_copies_itself():
+    sys = PhaseSupervisor(mode="detect")
+    assert port_names(sys) == (["x2"], ["phase"])
+    assert not feedthrough(sys, "x2", "phase")
+    context = sys.CreateDefaultContext()
+    assert context.num_discrete_state_groups() == 1 and context.get_discrete_state(0).size() == 2
+    assert len(sys.GetWitnessFunctions(context)) == 1
+    with pytest.raises(ValueError, match="'detect' supports float only"):
+        sys.ToAutoDiffXd()
+    sys.set_name("touchdown_detector")
+    copy = sys.fresh_copy()  # Drake's Clone goes through AutoDiffXd, which it refuses
+    assert copy is not sys and copy.mode == "detect" and copy.get_name() == "touchdown_detector"
+
+
+@pytest.mark.parametrize("a", [A_MOON, 0.38 * 9.8], ids=["moon", "mars"])
+def test_detect_feeding_input_mode_switches_at_the_witness_instant(a):
+    """The mission's pair: detect (witness, state) -> input mode (routing, a plain law)."""
+    h = 1.0
+    runs = {}
+    for layout in ("witness", "detect+input"):
+        builder = DiagramBuilder()
+        position = _falling_position(builder, a)
+        if layout == "witness":
+            sup = detector = builder.AddSystem(PhaseSupervisor())
+            builder.Connect(position.get_output_port(), sup.GetInputPort("x2"))
+        else:
+            detector = builder.AddSystem(PhaseSupervisor(mode="detect"))
+            sup = builder.AddSystem(PhaseSupervisor(mode="input"))
+            builder.Connect(position.get_output_port(), detector.GetInputPort("x2"))
+            builder.Connect(detector.GetOutputPort("phase"), sup.GetInputPort("phase_command"))
+        _routing_sources(builder, sup)
+        tau_log = LogVectorOutput(sup.GetOutputPort("tau"), builder)
+        diagram = builder.Build()
+        simulator = _simulator(diagram)
+        context = simulator.get_mutable_context()
+        position.set_integral_value(position.GetMyMutableContextFromRoot(context), [h])
+        simulator.AdvanceTo(math.sqrt(2 * h / a) + 0.2)
+        runs[layout] = (detector.touchdown_time(detector.GetMyContextFromRoot(context)),
+                        tau_log.FindLog(context).data()[0])
+    assert runs["detect+input"][0] == runs["witness"][0]
+    np.testing.assert_array_equal(runs["detect+input"][1], runs["witness"][1])
+
+
 def test_witness_mode_is_float_only_and_bad_arguments_raise():
     with pytest.raises(ValueError, match="float only"):
         PhaseSupervisor().ToAutoDiffXd()
@@ -76,14 +119,20 @@ def _routing_sources(builder, sup):
         builder.Connect(source.get_output_port(), sup.GetInputPort(name))
 
 
-def _falling_load_diagram(h, a):
-    """x2 = h - a t^2 / 2 as a double integrator (continuous state), into the supervisor."""
-    builder = DiagramBuilder()
+def _falling_position(builder, a):
+    """x2'' = -a as two integrators; returns the position integrator."""
     accel = builder.AddSystem(ConstantVectorSource([-a]))
     velocity = builder.AddSystem(Integrator(1))
     position = builder.AddSystem(Integrator(1))
     builder.Connect(accel.get_output_port(), velocity.get_input_port())
     builder.Connect(velocity.get_output_port(), position.get_input_port())
+    return position
+
+
+def _falling_load_diagram(h, a):
+    """x2 = h - a t^2 / 2 as a double integrator (continuous state), into the supervisor."""
+    builder = DiagramBuilder()
+    position = _falling_position(builder, a)
     sup = builder.AddSystem(PhaseSupervisor())
     builder.Connect(position.get_output_port(), sup.GetInputPort("x2"))
     _routing_sources(builder, sup)
