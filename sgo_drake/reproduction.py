@@ -125,9 +125,17 @@ def _execute_in_worker(key: RunKey, run_dir: str, backend: str = "compiled"):
         raise WorkerSimulationError(str(err), err.t_reached) from None
 
 
+def _save_figure_file(name: str, results: dict, configs: dict, path: str) -> None:
+    """Worker (or main process): draw figure ``name`` from its runs and write ``path``."""
+    from sgo_drake.plotting import save_figure
+
+    save_figure(_plot_figure(name, results, configs), path)
+
+
 def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
-                  metrics: dict, report, backend: str = "compiled") -> None:
-    """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``.
+                  metrics: dict, report, backend: str = "compiled", figures=()) -> None:
+    """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``,
+    then draw ``figures`` ((name, path) pairs) in the same processes.
 
     On any exception (a failed run, KeyboardInterrupt, :class:`Interrupted`) the pool is
     stopped (:func:`~sgo_drake.workers.stop_pool`) before the exception goes on, so the caller can remove
@@ -146,6 +154,13 @@ def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
                 raise SimulationError(f"{run_name(configs[key])}: {err.message}",
                                       err.t_reached) from None
             report(n, key, wall)
+        drawn = []
+        for name, path in figures:  # each worker gets only the runs its figure shows
+            runs = FIGURES[name].runs
+            drawn.append(pool.submit(_save_figure_file, name, {k: results[k] for k in runs},
+                                     {k: configs[k] for k in runs}, path))
+        for fut in drawn:
+            fut.result()
     except BaseException:
         stop_pool(pool)
         raise
@@ -447,7 +462,6 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
     ``PR_SET_PDEATHSIG``, elsewhere a thread that watches the parent).
     """
     from sgo_drake.output import reserve_output, signals_as_exceptions
-    from sgo_drake.plotting import save_figure
 
     names = list(FIGURES) if not only else list(dict.fromkeys(only))
     bad = [n for n in names if n not in FIGURES]
@@ -479,18 +493,19 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
                           f"({c.scenario.t_final:g} s simulated, {wall:.1f} s wall)",
                           file=progress, flush=True)
 
+            figures = [(name, str(tmp / FIGURES[name].filename)) for name in names]
             if jobs > 1 and total > 1 and (os.cpu_count() or 1) > 1:
                 _run_parallel(keys, dirs, min(jobs, total), configs, results, metrics,
-                              report, backend)
+                              report, backend, figures)
             else:
                 for n, key in enumerate(keys, 1):
                     results[key], metrics[key], wall = _execute(key, dirs[key], backend)
                     report(n, key, wall)
+                for name, path in figures:
+                    _save_figure_file(name, results, configs, path)
             claims = []
             for name in names:
                 claims += figure_claims(name, metrics, configs)
-                save_figure(_plot_figure(name, results, configs),
-                            tmp / FIGURES[name].filename)
             wall_time = time.perf_counter() - start
             (tmp / "summary.md").write_text(summary_markdown(claims, wall_time, total, jobs))
             (tmp / "summary.json").write_text(json.dumps({

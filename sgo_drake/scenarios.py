@@ -301,18 +301,23 @@ _BUILT = collections.OrderedDict()
 _BUILT_SIZE = 8
 
 
-def build(config: RunConfig, log_period: float = 1e-3, meshcat=None, cache: bool = True):
+def build(config: RunConfig, log_period: float = 1e-3, meshcat=None, cache: bool = True,
+          nominal: SgoParams | None = None):
     """The closed loop of ``config`` (``meshcat``: a live rig view, see the builders).
+
+    ``nominal``: the controllers' model (the paper's barred values) when it differs from
+    the rig's true ``config.params`` (a robustness study); None: the controllers know the
+    rig exactly.
 
     With ``cache`` (and no ``meshcat``) the last few loops built are kept by their
     resolved parameters: building the same run again returns the same ClosedLoop, whose
     compiled copy (``simulate(backend="compiled")``) is then reused too.
     """
     if cache and meshcat is None:
-        key = (dump_run_config(config), float(log_period))
+        key = (dump_run_config(config), float(log_period), repr(nominal))
         loop = _BUILT.get(key)
         if loop is None:
-            loop = build(config, log_period, cache=False)
+            loop = build(config, log_period, cache=False, nominal=nominal)
             _BUILT[key] = loop
             while len(_BUILT) > _BUILT_SIZE:
                 _BUILT.popitem(last=False)
@@ -324,22 +329,25 @@ def build(config: RunConfig, log_period: float = 1e-3, meshcat=None, cache: bool
         from sgo_drake.diagrams.descent import build_descent
 
         return build_descent(config.params, config.scenario, config.controller, config.plant,
-                             log_period=log_period, meshcat=meshcat)
+                             nominal=nominal, log_period=log_period, meshcat=meshcat)
     if spec.phase == "landing":
         from sgo_drake.diagrams.landing import build_landing
 
         pam_law = landing_pam_law(config)
         return build_landing(config.params, config.scenario, config.controller, config.plant,
-                             log_period=log_period, pam_law=pam_law, meshcat=meshcat)
+                             nominal=nominal, log_period=log_period, pam_law=pam_law,
+                             meshcat=meshcat)
     from sgo_drake.diagrams.mission import build_mission
 
     pam_law = landing_pam_law(config)
     return build_mission(config.params, config.scenario, config.controller, config.plant,
-                         log_period=log_period, pam_law=pam_law, meshcat=meshcat)
+                         nominal=nominal, log_period=log_period, pam_law=pam_law,
+                         meshcat=meshcat)
 
 
 def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False,
-        budget=None, progress=None, meshcat=None, backend: str = "compiled"):
+        budget=None, progress=None, meshcat=None, backend: str = "compiled",
+        nominal: SgoParams | None = None):
     """Build, simulate and measure ``config``. Returns (result, metrics).
 
     ``t_final`` is checked against the run budget before anything is built
@@ -347,7 +355,8 @@ def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False
     ``allow_long`` go to :func:`~sgo_drake.analysis.simulate.simulate`, and so does
     ``progress`` (None: a progress line only when stderr is a terminal). ``meshcat``: a
     pydrake ``Meshcat`` that shows the rig live while it runs. ``backend``: ``simulate``'s
-    (compiled, the default, or python).
+    (compiled, the default, or python). ``nominal``: the controllers' model, see
+    :func:`build`.
 
     ``metrics`` are results of the model only; the machine-dependent numbers (wall time,
     real-time factor, QP solves slower than the period) are
@@ -358,7 +367,7 @@ def run(config: RunConfig, log_period: float = 1e-3, *, allow_long: bool = False
     from sgo_drake.analysis.simulate import simulate
 
     check_budget(config, allow_long, budget)
-    closed_loop = build(config, log_period, meshcat=meshcat)
+    closed_loop = build(config, log_period, meshcat=meshcat, nominal=nominal)
     result = simulate(closed_loop, budget=budget, allow_long=allow_long, progress=progress,
                       backend=backend)
     phase = SCENARIOS[config.scenario_name].phase

@@ -95,6 +95,11 @@ def _derived_signals(signals: dict, closed_loop) -> None:
         signals["observer_error"] = signals["d_hat"] - signals["d_total"]
 
 
+def _ideal_touchdown(scenario) -> float:
+    """Touchdown time [s] of a drop from h at a_r."""
+    return math.sqrt(2.0 * scenario.h / scenario.a_r)
+
+
 def _descent_touchdown_guard(closed_loop, state_index):
     """For a descent-only loop, ``fn(root_context)`` that ends the run when the load reaches
     the support (x2 < 0): the descent diagram has no landing laws (and the reduced plant no
@@ -105,7 +110,7 @@ def _descent_touchdown_guard(closed_loop, state_index):
     body = plant.load if plant.variant == "full" else plant.motor_drum  # x2 = x1 if rigid
 
     scenario = closed_loop.scenario
-    t_ideal = math.sqrt(2.0 * scenario.h / scenario.a_r)  # touchdown of a drop at a_r
+    t_ideal = _ideal_touchdown(scenario)
 
     index = state_index(body)  # x2 is the body's first state
 
@@ -212,8 +217,11 @@ def simulate(closed_loop, t_final: float | None = None,
     elif wants_progress(progress):
         line = ProgressLine(t_final, label=f"sgo-drake ({closed_loop.phase})",
                             t_start=context.get_time())
-    watchdog = Watchdog(diagram, budget, t_final=t_final, then=line,
-                        stop_when=_descent_touchdown_guard(closed_loop, state_index))
+    guard = _descent_touchdown_guard(closed_loop, state_index)
+    # the guard's touchdown time is reported to the step near the ideal touchdown
+    watchdog = Watchdog(diagram, budget, t_final=t_final, then=line, stop_when=guard,
+                        stop_when_every_step_after=(0.5 * _ideal_touchdown(scenario)
+                                                    if guard is not None else math.inf))
     simulator.set_monitor(watchdog.monitor)
     start = time.perf_counter()
     try:

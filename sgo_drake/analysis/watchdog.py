@@ -30,6 +30,9 @@ import numpy as np
 from pydrake.systems.framework import EventStatus
 
 
+_SUCCEEDED = EventStatus.Succeeded()  # one object for every step that is fine
+
+
 class WatchdogStop(BaseException):  # noqa: N818 - not an error of the caller's code
     """Raised inside the simulating thread by the watchdog's timer thread.
 
@@ -97,12 +100,19 @@ class Watchdog:
     ends the run as "reached termination", so the caller must check it.
     """
 
+    #: the state, ``stop_when`` and the budgets are checked every this many steps (at every
+    #: step once ``stop_when_every_step_after`` is passed, and with a progress line ``then``):
+    #: the full check costs about 4 us a step, a quarter of a compiled descent run
+    CHECK_EVERY = 8
+
     def __init__(self, system, budget: RunBudget, t_final: float | None = None,
-                 state_names=None, then=None, stop_when=None):
+                 state_names=None, then=None, stop_when=None,
+                 stop_when_every_step_after: float = math.inf):
         self.system, self.budget, self.then = system, budget, then
         # fn(root_context, x) -> reason or None: the run's own end (x: the root's
         # continuous state vector, already read for the finiteness check)
         self.stop_when = stop_when
+        self.stop_when_every_step_after = float(stop_when_every_step_after)
         self.t_final = t_final
         self._t0 = 0.0
         self.state_names = list(state_names) if state_names is not None else None
@@ -129,8 +139,6 @@ class Watchdog:
         return EventStatus.ReachedTermination(self.system, reason)
 
     def monitor(self, context):
-        now = time.perf_counter()
-        self._last_step_wall = now
         t = context.get_time()
         if self.steps == 0:
             self._t0 = t
@@ -139,6 +147,12 @@ class Watchdog:
         if self.last_t is not None:
             self.tiny = self.tiny + 1 if t - self.last_t < budget.min_step_size else 0
         self.last_t = t
+        if self.steps % self.CHECK_EVERY and self.then is None and \
+                not t >= self.stop_when_every_step_after and \
+                self.tiny < budget.max_tiny_steps and self.steps <= budget.max_steps:
+            return _SUCCEEDED
+        now = time.perf_counter()
+        self._last_step_wall = now
         if t - self._progress_t >= budget.min_step_size:
             self._progress_t, self._progress_wall = t, now
         x = context.get_continuous_state_vector().CopyToVector()
@@ -178,7 +192,7 @@ class Watchdog:
                     "chattering law: use a sampled controller or an implicit integrator)")
         if self.then is not None:
             self.then(t)
-        return EventStatus.Succeeded()
+        return _SUCCEEDED
 
     # -- the timer thread ----------------------------------------------------------------
 

@@ -17,6 +17,7 @@ import numpy as np
 #: metric -> (field of params.specs, how the bound reads). Only metrics of this table
 #: are checked against a spec; the descent claims of the paper are not parameters.
 SPEC_BOUNDS = {
+    "landing_force_error_max": ("eps_F", "N"),  # the paper's 30 N claim after touchdown
     "landing_force_error_max_after_Td": ("eps_F", "N"),
     "landing_velocity_max_after_Td": ("eps_v", "m/s"),
     "max_compression": ("stroke", "m"),
@@ -46,13 +47,30 @@ def _sorted_unique(rows: list) -> list:
 
 
 def summarize(spec, rows: list) -> dict:
-    from sgo_drake.output import json_value
 
     rows = _sorted_unique(rows)
     counts = {s: sum(r["status"] == s for r in rows) for s in
               ("ok", "failed", "diverged", "timeout")}
     specs = spec.resolve().params.specs
     ok = [r for r in rows if r["status"] == "ok"]
+    metrics = _metric_statistics(spec, ok, specs)
+    out = {"scenario": spec.scenario, "controller": spec.controller, "runs": len(rows),
+           "planned_runs": spec.n_runs, "status": counts, "metrics": metrics,
+           "varied": spec.varied, "seed": spec.seed}
+    if "controller" in spec.varied:  # a comparison: the statistics of each controller
+        names = list(dict.fromkeys(r["controller"] for r in rows))
+        out["by_controller"] = {
+            c: {"runs": sum(r["controller"] == c for r in rows),
+                "ok": sum(r["controller"] == c for r in ok),
+                "metrics": _metric_statistics(spec, [r for r in ok if r["controller"] == c],
+                                              specs)}
+            for c in names}
+    return out
+
+
+def _metric_statistics(spec, ok: list, specs) -> dict:
+    from sgo_drake.output import json_value
+
     metrics = {}
     for m in spec.metrics:
         values = np.array([_number(r[m]) for r in ok], float)
@@ -76,9 +94,52 @@ def summarize(spec, rows: list) -> dict:
             entry["spec"] = f"{m} <= {bound:g} {unit} (specs.{name})"
             entry["spec_pass_rate"] = float(within.mean()) if values.size else math.nan
         metrics[m] = {k: json_value(v) for k, v in entry.items()}
-    return {"scenario": spec.scenario, "controller": spec.controller, "runs": len(rows),
-            "planned_runs": spec.n_runs, "status": counts, "metrics": metrics,
-            "varied": spec.varied, "seed": spec.seed}
+    return metrics
+
+
+def pareto_front(spec, rows: list) -> dict:
+    """The ok runs no other ok run beats in both ``spec.pareto`` metrics (both minimised),
+    sorted by the first; each with its run, varied values and the two metrics."""
+    from sgo_drake.output import json_value
+
+    a, b = spec.pareto
+    points = []
+    for r in rows:
+        if r["status"] != "ok":
+            continue
+        x, y = _number(r[a]), _number(r[b])
+        if math.isfinite(x) and math.isfinite(y):
+            points.append((x, y, r))
+    front = [p for p in points
+             if not any(q[0] <= p[0] and q[1] <= p[1] and (q[0] < p[0] or q[1] < p[1])
+                        for q in points)]
+    front.sort(key=lambda p: (p[0], p[1], int(p[2]["run"])))
+    return {"metrics": [a, b], "points": len(points),
+            "front": [{"run": int(r["run"]), a: json_value(x), b: json_value(y),
+                       "values": {n: json_value(_number(r[n])) for n in spec.varied}}
+                      for x, y, r in front]}
+
+
+def pareto_figure(spec, rows: list, front: dict):
+    """Every ok run in the two ``pareto`` metrics, the front marked and joined."""
+    from sgo_drake.plotting import subplots
+
+    a, b = front["metrics"]
+    fig, ax = subplots(figsize=(6.5, 4.5))
+    ok = [(_number(r[a]), _number(r[b])) for r in rows if r["status"] == "ok"]
+    ok = np.array([p for p in ok if all(math.isfinite(v) for v in p)]).reshape(-1, 2)
+    ax.scatter(ok[:, 0], ok[:, 1], s=8, color="0.6", label=f"ok runs ({len(ok)})")
+    xy = np.array([[p[a], p[b]] for p in front["front"]], float).reshape(-1, 2)
+    ax.plot(xy[:, 0], xy[:, 1], "o-", color="C3", ms=4, label=f"Pareto front ({len(xy)})")
+    if a in SPEC_BOUNDS:
+        bound = float(getattr(spec.resolve().params.specs, SPEC_BOUNDS[a][0]))
+        ax.axvline(bound, color="C2", ls="--", label=f"{a} = {bound:g} {SPEC_BOUNDS[a][1]}")
+    ax.set_xscale("log")
+    ax.set_xlabel(a)
+    ax.set_ylabel(b)
+    ax.set_title(f"{spec.scenario}: {spec.description or 'study'}", fontsize=9)
+    ax.legend(fontsize=8)
+    return fig
 
 
 def summary_markdown(summary: dict) -> str:
@@ -109,6 +170,31 @@ def summary_markdown(summary: dict) -> str:
             notes.append(f"- {m}: pass rate = fraction of ok runs where it is true.")
     if notes:
         lines += [""] + notes
+    by = summary.get("by_controller")
+    if by:
+        lines += ["", "Per controller (the same draws for each: run = draw x controllers + "
+                  "k), mean / p95 / max and pass rate over its ok runs.", "",
+                  "| metric | " + " | ".join(by) + " |", "|---|" + "---|" * len(by)]
+        for m in summary["metrics"]:
+            cells = []
+            for c in by:
+                e = by[c]["metrics"][m]
+                rate = e.get("pass_rate", e.get("spec_pass_rate"))
+                cell = f"{fmt(e['mean'])} / {fmt(e['p95'])} / {fmt(e['max'])}"
+                cells.append(cell + (f", pass {fmt(rate)}" if rate is not None else ""))
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+        lines.append("| ok runs | " + " | ".join(f"{by[c]['ok']} of {by[c]['runs']}"
+                                                 for c in by) + " |")
+    p = summary.get("pareto")
+    if p is not None:
+        a, b = p["metrics"]
+        lines += ["", f"Pareto front of {a} against {b} (both minimised): {len(p['front'])} "
+                  f"of {p['points']} ok runs.", "",
+                  f"| run | {a} | {b} | " + " | ".join(summary["varied"]) + " |",
+                  "|---|---|---|" + "---|" * len(summary["varied"])]
+        for q in p["front"]:
+            lines.append(f"| {q['run']} | {fmt(q[a])} | {fmt(q[b])} | " + " | ".join(
+                fmt(q["values"][n]) for n in summary["varied"]) + " |")
     o = summary.get("optimize")
     if o is not None:
         lines += ["", f"Optimize ({o['method']}): {o['direction']} {o['objective']}, "
@@ -192,11 +278,34 @@ def write_final(out: Path, spec, cols: list, rows: list, *, wall_time_s: float,
                              "workers": workers, "scheduler": scheduler}
     if optimizer is not None:
         summary["optimize"] = optimize_summary(spec, rows, optimizer)
+    if spec.pareto:
+        summary["pareto"] = pareto_front(spec, rows)
     atomic_write_text(out / "summary.json", dumps_json(summary) + "\n", force=True)
     atomic_write_text(out / "summary.md", summary_markdown(summary), force=True)
     buf = io.BytesIO()
     histograms(spec, rows).savefig(buf, format="png", dpi=100)
     atomic_write_bytes(out / "histograms.png", buf.getvalue(), force=True)
+    figures = {"metric_vs_parameter.png": lambda: figures_module.metric_vs_parameter_figure(
+                   spec, rows),
+               "pass_fail_map.png": lambda: figures_module.pass_fail_map_figure(spec, rows),
+               "worst_runs.png": lambda: figures_module.worst_runs_figure(spec, rows)}
+    if spec.pareto:
+        figures["pareto.png"] = lambda: pareto_figure(spec, rows, summary["pareto"])
+    from sgo_drake.studies import figures as figures_module
+
+    notes = {}
+    for name, draw in figures.items():
+        try:
+            fig = draw()
+        except ValueError as err:  # e.g. one numeric parameter: no two-parameter map
+            notes[name] = f"not drawn: {err}"
+            continue
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=100)
+        atomic_write_bytes(out / name, buf.getvalue(), force=True)
+    if notes:  # the summary says which figure is missing and why
+        summary["figures_not_drawn"] = notes
+        atomic_write_text(out / "summary.json", dumps_json(summary) + "\n", force=True)
     try:
         import pandas  # noqa: F401
         import pyarrow  # noqa: F401

@@ -75,8 +75,12 @@ def execute_run(task: dict) -> dict:
     try:
         config = resolve_run(task["scenario"], controller=task["controller"],
                              overrides=task["overrides"], command="study")
+        nominal = None
+        if task.get("nominal_overrides") is not None:  # the controllers keep the nominal rig
+            nominal = resolve_run(task["scenario"], controller=task["controller"],
+                                  overrides=task["nominal_overrides"], command="study").params
         _, metrics = run(config, budget=RunBudget(wall_time_s=task["time_limit_s"]),
-                         progress=False)
+                         progress=False, nominal=nominal)
         for m in task["metrics"]:
             row[m] = metrics.get(m)
         row["status"], row["message"] = "ok", ""
@@ -90,9 +94,22 @@ def execute_run(task: dict) -> dict:
     return row
 
 
+def _nominal_overrides(spec: StudySpec, values: dict):
+    """The controllers' model of a run: None (they know the drawn rig), or the fixed set
+    with only the run's controller (``controller_model: nominal``)."""
+    if spec.controller_model != "nominal":
+        return None
+    from sgo_drake.studies.spec import value_text
+
+    keep = {k: v for k, v in values.items() if k == "controller"}
+    return spec.fixed_overrides() + [f"{k}={value_text(v)}" for k, v in keep.items()]
+
+
 def make_task(spec: StudySpec, index: int) -> dict:
+    values = spec.values(index)
     return {"run": index, "scenario": spec.scenario, "controller": spec.controller,
-            "overrides": spec.overrides(index), "values": spec.values(index),
+            "overrides": spec.overrides(index), "values": values,
+            "nominal_overrides": _nominal_overrides(spec, values),
             "metrics": list(spec.metrics), "time_limit_s": spec.time_limit_s}
 
 
@@ -404,8 +421,8 @@ def optimize_task(spec: StudySpec, index: int, values: dict) -> dict:
     return {"run": index, "scenario": spec.scenario, "controller": spec.controller,
             "overrides": spec.fixed_overrides() + [f"{k}={value_text(v)}"
                                                    for k, v in values.items()],
-            "values": values, "metrics": list(spec.metrics),
-            "time_limit_s": spec.time_limit_s}
+            "values": values, "nominal_overrides": _nominal_overrides(spec, values),
+            "metrics": list(spec.metrics), "time_limit_s": spec.time_limit_s}
 
 
 class _BatchEngine:

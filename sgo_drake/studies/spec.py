@@ -6,10 +6,13 @@ completely before any run (:func:`load_spec`, :class:`StudySpec.validate`): ever
 problem raises :class:`SpecError` (a ValueError, exit 2 in the CLI) whose message names
 the entry, e.g. ``vary.rig.m_l: uniform [lo, hi] needs lo < hi``.
 
-Draws. Run ``i`` of a Monte Carlo study draws parameter ``name`` from
-``numpy.random.default_rng([seed, i, crc32(name)])``: its values depend only on the
-study seed, the run index and the parameter's name, never on the worker count, the
-engine, the order of completion or the other varied parameters.
+Draws. Draw ``j`` of a Monte Carlo study draws parameter ``name`` from
+``numpy.random.default_rng([seed, j, crc32(name)])``: its values depend only on the
+study seed, the draw index and the parameter's name, never on the worker count, the
+engine, the order of completion or the other varied parameters. ``vary`` with ``samples``
+may be crossed with a ``grid``: run ``i = j * combinations + k`` is draw ``j`` at grid
+combination ``k`` (e.g. ``grid: {controller: [pdtrc, ffpid, ofmpc]}``: every controller on
+the same drawn rigs). Without a grid, run ``i`` is draw ``i``.
 """
 
 from __future__ import annotations
@@ -26,7 +29,11 @@ import numpy as np
 
 #: Keys of a spec file.
 SPEC_KEYS = ("scenario", "controller", "description", "set", "vary", "grid", "samples",
-             "seed", "metrics", "time_limit_s", "optimize")
+             "seed", "metrics", "time_limit_s", "optimize", "controller_model", "pareto")
+
+#: What the controllers' model is: ``drawn`` (they know each run's rig: the drawn values)
+#: or ``nominal`` (they keep the fixed set's parameters while the rig varies: robustness).
+CONTROLLER_MODELS = ("drawn", "nominal")
 #: Keys of an ``optimize`` block (``method`` optional: differential_evolution).
 OPTIMIZE_KEYS = ("objective", "direction", "bounds", "budget", "method")
 OPTIMIZE_METHODS = ("differential_evolution",)
@@ -70,6 +77,14 @@ class SpecError(ValueError):
 def _short(value, limit: int = 60) -> str:
     text = " ".join(repr(value).split())
     return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _one_of(entry: str, value, allowed):
+    """``value`` if it is one of ``allowed``, else SpecError naming the entry."""
+    if value not in allowed:
+        raise SpecError(f"{entry} = {_short(value)} is invalid: allowed values are "
+                        f"{', '.join(allowed)}")
+    return value
 
 
 def _is_real(v) -> bool:
@@ -283,6 +298,8 @@ class StudySpec:
     metrics: tuple = ()
     time_limit_s: float = DEFAULT_TIME_LIMIT_S
     optimize: Optimize | None = None
+    controller_model: str = "drawn"
+    pareto: tuple = ()  # two metrics to minimise together: the summary's Pareto front
     raw: dict = field(default_factory=dict, compare=False)
 
     @property
@@ -295,9 +312,8 @@ class StudySpec:
     def n_runs(self) -> int:
         if self.optimize is not None:
             return self.optimize.budget
-        if self.grid:
-            return math.prod(len(v) for _, v in self.grid)
-        return int(self.samples)
+        combinations = math.prod(len(v) for _, v in self.grid) if self.grid else 1
+        return combinations * (int(self.samples) if self.vary else 1)
 
     @property
     def phase(self) -> str:
@@ -314,14 +330,17 @@ class StudySpec:
             raise SpecError("an optimize study has no planned runs: the optimiser picks them")
         if not 0 <= index < self.n_runs:
             raise IndexError(f"run {index} is outside the study (0 to {self.n_runs - 1})")
-        if self.grid:
-            out, rest = {}, index
-            for name, vals in reversed(self.grid):
-                rest, k = divmod(rest, len(vals))
-                out[name] = vals[k]
-            return {n: out[n] for n, _ in self.grid}
-        return {d.name: d.draw(np.random.default_rng(
-            [self.seed, index, zlib.crc32(d.name.encode())])) for d in self.vary}
+        # run = draw * combinations + combination: a draw's grid runs are neighbours, and
+        # they share the draw (paired: e.g. each controller sees the same rigs)
+        combinations = math.prod(len(v) for _, v in self.grid) if self.grid else 1
+        draw, rest = divmod(index, combinations)
+        out = {}
+        for name, vals in reversed(self.grid):
+            rest, k = divmod(rest, len(vals))
+            out[name] = vals[k]
+        drawn = {d.name: d.draw(np.random.default_rng(
+            [self.seed, draw, zlib.crc32(d.name.encode())])) for d in self.vary}
+        return {**drawn, **{n: out[n] for n, _ in self.grid}}
 
     def overrides(self, index: int) -> list:
         return self.fixed_overrides() + [f"{k}={value_text(v)}"
@@ -456,14 +475,10 @@ def parse_optimize(entry, phase: str, scenario: str, fixed: dict) -> Optimize:
                         f"metric of {phase} scenarios ({scenario}): allowed values are "
                         + ", ".join(m for m in PHASE_METRICS[phase]
                                     if m not in BOOLEAN_METRICS))
-    direction = entry.get("direction", "minimize")
-    if direction not in OPTIMIZE_DIRECTIONS:
-        raise SpecError(f"optimize.direction = {_short(direction)} is invalid: allowed "
-                        f"values are {', '.join(OPTIMIZE_DIRECTIONS)}")
-    method = entry.get("method", "differential_evolution")
-    if method not in OPTIMIZE_METHODS:
-        raise SpecError(f"optimize.method = {_short(method)} is invalid: allowed values "
-                        f"are {', '.join(OPTIMIZE_METHODS)}")
+    direction = _one_of("optimize.direction", entry.get("direction", "minimize"),
+                        OPTIMIZE_DIRECTIONS)
+    method = _one_of("optimize.method", entry.get("method", "differential_evolution"),
+                     OPTIMIZE_METHODS)
     budget = entry["budget"]
     if not _is_int(budget) or not 1 <= budget <= MAX_BUDGET:
         raise SpecError(f"optimize.budget = {_short(budget)} is invalid: allowed range is "
@@ -543,13 +558,11 @@ def spec_from_data(data, source: str = "spec") -> StudySpec:
         optimize = parse_optimize(data["optimize"], phase, scenario, fixed)
     if optimize is not None:
         pass
-    elif grid_raw:
-        if vary_raw:
-            raise SpecError("grid: give either vary (with samples) or grid, not both")
+    elif grid_raw and not vary_raw:
         if samples is not None:
             raise SpecError("samples: a grid study runs every combination of grid; leave "
-                            "samples out")
-    else:
+                            "samples out (or give vary: the draws, crossed with the grid)")
+    else:  # Monte Carlo draws, each run at every grid combination if there is a grid
         if not vary_raw:
             raise SpecError("vary: missing (or give grid): say what varies")
         if samples is None:
@@ -574,8 +587,9 @@ def spec_from_data(data, source: str = "spec") -> StudySpec:
             raise SpecError(f"grid.{name} = {_short(vals)} is invalid: expected a non-empty "
                             "list of scalar values")
         grid.append((name, tuple(vals)))
-    if grid and math.prod(len(v) for _, v in grid) > MAX_RUNS:
-        raise SpecError(f"grid: more than {MAX_RUNS} combinations")
+    if grid and math.prod(len(v) for _, v in grid) * (samples if vary_raw else 1) > MAX_RUNS:
+        raise SpecError(f"grid: more than {MAX_RUNS} runs"
+                        + (" (samples x grid combinations)" if vary_raw else " (combinations)"))
     seed = data.get("seed", 0)
     if not _is_int(seed) or seed < 0:
         raise SpecError(f"seed = {_short(seed)} is invalid: allowed range is an integer "
@@ -606,14 +620,23 @@ def spec_from_data(data, source: str = "spec") -> StudySpec:
     clash = [m for m in metrics if m in names]
     if clash:
         raise SpecError(f"metrics: {clash[0]!r} is also a varied name")
+    pareto = data.get("pareto", [])
+    if not isinstance(pareto, list) or (pareto and (
+            len(pareto) != 2 or any(m not in metrics for m in pareto)
+            or pareto[0] == pareto[1])):
+        raise SpecError(f"pareto = {_short(pareto)} is invalid: expected two different "
+                        f"names of metrics (the spec's metrics: {', '.join(metrics)})")
+    controller_model = _one_of("controller_model", data.get("controller_model", "drawn"),
+                               CONTROLLER_MODELS)
     limit = data.get("time_limit_s", DEFAULT_TIME_LIMIT_S)
     if not _is_real(limit) or not limit > 0:
         raise SpecError(f"time_limit_s = {_short(limit)} is invalid: allowed range is a "
                         "finite number in (0, inf) s")
     return StudySpec(scenario=scenario, controller=controller, description=description,
                      set=dict(fixed), vary=vary, grid=tuple(grid),
-                     samples=None if grid or optimize else int(samples), seed=int(seed),
+                     samples=None if optimize or not vary else int(samples), seed=int(seed),
                      metrics=tuple(metrics), time_limit_s=float(limit), optimize=optimize,
+                     controller_model=controller_model, pareto=tuple(pareto),
                      raw=dict(data))
 
 

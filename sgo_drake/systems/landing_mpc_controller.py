@@ -343,12 +343,14 @@ class LandingMpcController(MpcLeafSystem):
                  operating_point: OperatingPoint = None, initial_torque: float | None = None,
                  initial_pressure: float | None = None, gated: bool = False,
                  pressure_time_constant: float = 0.0,
-                 solver_options: SolverOptions | None = None):
+                 solver_options: SolverOptions | None = None, closed_form: bool = True):
         super().__init__()
         self._arguments = dict(
             rig=rig, support=support, mpc=mpc, limits=limits, operating_point=operating_point,
             initial_torque=initial_torque, initial_pressure=initial_pressure, gated=gated,
-            pressure_time_constant=pressure_time_constant, solver_options=solver_options)
+            pressure_time_constant=pressure_time_constant, solver_options=solver_options,
+            closed_form=closed_form)
+        self.closed_form = bool(closed_form)
         name = "LandingMpcController"
         expect_instances(name, ("rig", rig, RigParams), ("support", support, SupportParams),
                          ("mpc", mpc, LandingOfMpcParams), ("limits", limits, ActuatorLimits))
@@ -411,7 +413,7 @@ class LandingMpcController(MpcLeafSystem):
 
         # -- the QP, built once -------------------------------------------------------
         self.prog = MathematicalProgram()
-        self.W = self.prog.NewContinuousVariables(N * m, "w")
+        self.W = self.decision_variables = self.prog.NewContinuousVariables(N * m, "w")
         self.quadratic_cost = self.prog.AddQuadraticCost(self.hessian, np.zeros(N * m),
                                                          self.W, is_convex=True)
         self.linear_cost = self.prog.AddLinearCost(np.zeros(N * m), 0.0, self.W)
@@ -425,6 +427,7 @@ class LandingMpcController(MpcLeafSystem):
             raise RuntimeError(f"{name}: solver {mpc.solver!r} is not available in this "
                                "Drake build")
         self.solver_options = _default_options(self.solver.solver_id(), solver_options)
+        self._prepare_closed_form(lo / self.input_scale, hi / self.input_scale)
 
         # -- ports and state ----------------------------------------------------------
         self.x1_port = self.DeclareVectorInputPort("x1", 1)
@@ -513,10 +516,9 @@ class LandingMpcController(MpcLeafSystem):
         command = np.array(est[n:n + 2], copy=True)
         enabled = (not self.gated) or self.enable_port.Eval(context)[0] >= 0.5
         if enabled:
-            result, wall = self.solve(z, applied)
-            v = np.full(2, np.nan)
-            if result.is_success():
-                v = np.asarray(result.GetSolution(self.W)[:2], float) * self.input_scale[:2]
+            w, wall = self._period_solution(self.gradient(z, applied))
+            v = np.full(2, np.nan) if w is None else \
+                np.asarray(w[:2], float) * self.input_scale[:2]
             if np.all(np.isfinite(v)):
                 clipped = np.minimum(np.maximum(v, self.lower), self.upper)
                 stats[5] = max(stats[5], float(np.max(np.abs(clipped - v))))

@@ -183,6 +183,39 @@ class MpcLeafSystem(LeafSystem):
     def _estimate(context):
         return context.get_discrete_state(_ESTIMATE).get_value()
 
+    def _period_solution(self, gradient):
+        """(the QP's variables or None, wall time [s]) for this period's ``gradient``: in
+        closed form when no bound is active (``closed_form``), else by the solver."""
+        self.linear_cost.evaluator().UpdateCoefficients(gradient, 0.0)
+        start = time.perf_counter()
+        if self.closed_form:
+            w = self.closed_form_solution(gradient)
+            if w is not None:
+                return w, time.perf_counter() - start
+        result = self.solver.Solve(self.prog, None, self.solver_options)
+        wall = time.perf_counter() - start
+        return (result.GetSolution(self.decision_variables) if result.is_success() else None,
+                wall)
+
+    def _prepare_closed_form(self, lower, upper) -> None:
+        """Factor the QP's Hessian once; ``lower``/``upper`` bound the QP's variables."""
+        self._hessian_cholesky = scipy.linalg.cho_factor(self.hessian)
+        self._variable_bounds = (np.asarray(lower, float), np.asarray(upper, float))
+
+    def closed_form_solution(self, gradient):
+        """The QP's variables at its unconstrained minimiser ``-H^-1 g`` if that meets every
+        bound, else None (then a bound is active and the solver is needed).
+
+        A convex QP whose unconstrained minimiser is feasible has it as its solution (the
+        KKT conditions hold with no active constraint), so this *is* the MPC's QP solved,
+        exactly, by one Cholesky solve instead of an interior-point run (about 180 us a
+        period, most of an OF-MPC run's time). ``solve`` still calls the solver; the tests
+        check the two agree. ``closed_form=False`` (constructor) always calls the solver.
+        """
+        w = -scipy.linalg.cho_solve(self._hessian_cholesky, gradient)
+        lower, upper = self._variable_bounds
+        return w if np.all(w >= lower) and np.all(w <= upper) else None
+
     def fresh_copy(self):
         """An equal, unconnected controller for another diagram (a float-only Python
         system has no scalar converter, so Drake's ``Clone`` cannot copy it)."""
@@ -282,10 +315,12 @@ class OutputFeedbackMpcController(MpcLeafSystem):
     def __init__(self, rig: RigParams = RigParams(), mpc: OfMpcParams = OfMpcParams(),
                  limits: ActuatorLimits = ActuatorLimits(), initial_omega: float = 0.0,
                  initial_torque: float | None = None,
-                 solver_options: SolverOptions | None = None):
+                 solver_options: SolverOptions | None = None, closed_form: bool = True):
         super().__init__()
         self._arguments = dict(rig=rig, mpc=mpc, limits=limits, initial_omega=initial_omega,
-                               initial_torque=initial_torque, solver_options=solver_options)
+                               initial_torque=initial_torque, solver_options=solver_options,
+                               closed_form=closed_form)
+        self.closed_form = bool(closed_form)
         expect_instances("OutputFeedbackMpcController", ("rig", rig, RigParams),
                          ("mpc", mpc, OfMpcParams), ("limits", limits, ActuatorLimits))
         self.rig = rig
@@ -328,7 +363,7 @@ class OutputFeedbackMpcController(MpcLeafSystem):
 
         # -- the QP, built once -------------------------------------------------------
         self.prog = MathematicalProgram()
-        self.U = self.prog.NewContinuousVariables(N, "tau")
+        self.U = self.decision_variables = self.prog.NewContinuousVariables(N, "tau")
         self.quadratic_cost = self.prog.AddQuadraticCost(self.hessian, np.zeros(N), self.U,
                                                          is_convex=True)
         self.linear_cost = self.prog.AddLinearCost(np.zeros(N), 0.0, self.U)
@@ -339,6 +374,7 @@ class OutputFeedbackMpcController(MpcLeafSystem):
             raise RuntimeError(f"OutputFeedbackMpcController: solver {mpc.solver!r} is not "
                                f"available in this Drake build")
         self.solver_options = _default_options(self.solver.solver_id(), solver_options)
+        self._prepare_closed_form(np.full(N, limits.tau_min), np.full(N, limits.tau_max))
 
         # -- ports and state ----------------------------------------------------------
         self.omega_port = self.DeclareVectorInputPort("omega", 1)
@@ -391,12 +427,11 @@ class OutputFeedbackMpcController(MpcLeafSystem):
         x_hat = self.observe(est[:2], self.tau_applied_port.Eval(context)[0],
                              self.omega_port.Eval(context)[0], first)
         tau_prev = est[2]
-        result, wall = self.solve(x_hat[0], x_hat[1], tau_prev,
-                                  self.omega_ref_port.Eval(context)[0],
-                                  self.omega_ref_dot_port.Eval(context)[0])
-        tau = float("nan")
-        if result.is_success():
-            tau = float(result.GetSolution(self.U)[0])
+        reference = (self.omega_ref_port.Eval(context)[0],
+                     self.omega_ref_dot_port.Eval(context)[0])
+        U, wall = self._period_solution(self.gradient(x_hat[0], x_hat[1], tau_prev,
+                                                      *reference))
+        tau = float("nan") if U is None else float(U[0])
         if math.isfinite(tau):
             lo, hi = self.limits.tau_min, self.limits.tau_max
             violation = max(lo - tau, tau - hi, 0.0)

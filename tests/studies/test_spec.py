@@ -86,6 +86,30 @@ metrics: [force_error_max]
     assert other_seed.values(0) != draws[0]
 
 
+def test_draws_crossed_with_a_grid_pair_every_combination_with_the_same_draw():
+    text = """
+scenario: mission-moon
+vary:
+  rig.m_l: {uniform: [35.0, 55.0]}
+samples: 5
+grid: {controller: [pdtrc, ffpid, ofmpc]}
+seed: 2
+metrics: [max_compression]
+"""
+    spec = load_spec(text, text=True, validate=False)
+    assert spec.n_runs == 15 and spec.varied == ["rig.m_l", "controller"]
+    runs = [spec.values(i) for i in range(spec.n_runs)]
+    assert [r["controller"] for r in runs[:3]] == ["pdtrc", "ffpid", "ofmpc"]
+    for j in range(5):  # the three controllers of draw j see the same rig
+        masses = {runs[3 * j + k]["rig.m_l"] for k in range(3)}
+        assert len(masses) == 1
+    assert len({runs[3 * j]["rig.m_l"] for j in range(5)}) == 5
+    plain = load_spec(text.replace("grid: {controller: [pdtrc, ffpid, ofmpc]}\n", ""),
+                      text=True, validate=False)
+    assert [plain.values(j)["rig.m_l"] for j in range(5)] == \
+        [runs[3 * j]["rig.m_l"] for j in range(5)]  # draw j is the same with or without
+
+
 def test_grid_is_the_cartesian_product():
     spec = load_spec("""\
 scenario: descent-moon
@@ -137,7 +161,7 @@ BAD = [
     ("set: {t_final: 0.2}", "set: {t_final: 0.2, rig.m_l: 40.0}", "vary.rig.m_l"),
     ("seed: 3", "seed: 3\ntime_limit_s: 0", "time_limit_s"),
     ("seed: 3", "seed: 3\ntime_limit_s: 0.1", "time_limit_s"),
-    ("samples: 4", "samples: 4\ngrid: {descent.k: [1.0]}", "grid"),
+    ("samples: 4", "samples: 600000\ngrid: {descent.k: [1.0, 2.0]}", "grid: more than"),
     ("scenario: descent-moon", "scenario: &a descent-moon", "anchor"),
     ("scenario: descent-moon", "scenario: !!python/object:os.system descent-moon", "tag"),
     ("seed: 3", "seed: 3\nseed: 4", "twice"),

@@ -342,7 +342,8 @@ def test_failed_and_slow_solves_are_counted_and_hold_the_command():
     options = SolverOptions()
     options.SetOption(OsqpSolver.id(), "max_iter", 1)
     sys = mpc_system(mpc=LandingOfMpcParams(solver="osqp"), initial_torque=30.0,
-                     initial_pressure=3.5, solver_options=options)
+                     initial_pressure=3.5, solver_options=options,
+                     closed_form=False)  # the solver runs every period
     context = _fixed(sys, -0.02, -10.0, -0.03, 300.0, 30.0, 3.5)
     Simulator(sys, context).AdvanceTo(3.5e-3)
     stats = sys.qp_statistics(context)

@@ -277,7 +277,8 @@ def test_failed_solves_hold_the_previous_torque_and_are_counted():
     options = SolverOptions()
     options.SetOption(OsqpSolver.id(), "max_iter", 1)  # OSQP stops: kIterationLimit
     sys = OutputFeedbackMpcController(RIG, OfMpcParams(solver="osqp"), LIMITS,
-                                      initial_torque=27.0, solver_options=options)
+                                      initial_torque=27.0, solver_options=options,
+                                      closed_form=False)  # the solver runs every period
     context = fixed(sys, -0.3, -0.2, -20.4, 27.0)
     simulator = Simulator(sys, context)
     simulator.AdvanceTo(3.5 * MPC.period)  # updates at 0, 1, 2, 3 ms
@@ -334,3 +335,22 @@ def test_closed_loop_is_offset_free_under_a_constant_disturbance():
     omega = drum.GetMyContextFromRoot(context).get_continuous_state_vector()[1]
     assert omega == pytest.approx(-a_r * 0.1 / RIG.R, abs=1e-6)
     assert mpc.qp_statistics(mpc.GetMyContextFromRoot(context))["qp_failures"] == 0
+
+
+@pytest.mark.parametrize("omega", [-0.01, -3.0], ids=["bounds-inactive", "a-bound-active"])
+def test_the_closed_form_period_solution_is_the_solvers_qp_solution(omega):
+    """With no bound active the unconstrained minimiser is the QP's solution (taken in
+    closed form); with a bound active over the horizon the solver runs: the same commands."""
+    taus = {}
+    for closed_form in (True, False):
+        sys = OutputFeedbackMpcController(RIG, MPC, LIMITS, closed_form=closed_form)
+        context = fixed(sys, omega, 0.0, -20.4, 25.0)
+        simulator = Simulator(sys, context)
+        taus[closed_form] = []
+        for k in range(1, 6):
+            simulator.AdvanceTo(k * MPC.period * 0.999)
+            taus[closed_form].append(sys.tau_port.Eval(context)[0])
+        assert sys.qp_statistics(context)["qp_solves"] == 5
+    assert taus[True] == pytest.approx(taus[False], abs=1e-6)
+    first = sys.closed_form_solution(sys.gradient(omega, 0.0, 25.0, 0.0, -20.4))
+    assert (first is None) == (omega == -3.0)  # the second case needs the solver
