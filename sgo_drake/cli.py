@@ -348,6 +348,8 @@ def _cmd_reproduce(args) -> int:
     held = sum(c.holds for c in claims)
     for c in claims:
         print(f"  [{'yes' if c.holds else 'no '}] {c.paper}: {c.claim}: {c.ours:.4g} {c.unit}")
+        if c.best_law_29:
+            print(f"        {c.best_law_29}")
     print(f"{held} of {len(claims)} claims hold; wrote {args.out}/summary.md, summary.json, "
           "the figures and runs/")
     return 0

@@ -765,6 +765,9 @@ class Scenario(_Validated):
             return NotImplemented
         return dump_yaml(self) == dump_yaml(other)
 
+    def __hash__(self):  # equal scenarios hash equal: both read the same YAML
+        return hash(dump_yaml(self))
+
     @property
     def a_r(self) -> float:
         """Target gravity magnitude a_r [m/s^2] for g = 9.8."""

@@ -14,6 +14,7 @@ package, which would hide the function ``sgo_drake.reproduce``. Drawing diagrams
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import json
 import math
 import os
@@ -81,6 +82,55 @@ FIGURES = {
 }
 
 
+#: The best law (29) setting ``studies/landing-law.yaml`` found: landing-moon, 480 runs of
+#: differential evolution (seed 7) over the landing parameters the paper leaves open,
+#: 2026-12-16; its record is ``studies/results/landing-law/summary.json`` (a test keeps
+#: the two equal). reproduce runs it beside every failing PdTRC landing claim.
+BEST_LAW_29 = {"landing.gamma": 31.526496230651375, "landing.eta_L": 0.440188165456315,
+               "landing.T_d": 1.1541513204902853, "landing.k_p": 3060.4004759317095,
+               "landing.k_v": 99.2889193216072, "support.k_l": 14434.612732805865,
+               "support.c_l": 2004.5654661450524}
+BEST_LAW_29_SOURCE = "studies/landing-law.yaml, 480 runs on landing-moon"
+
+#: The PdTRC landing runs whose claims get a "best law (29) found" line when they fail.
+LANDING_CLAIM_RUNS = (("mission-moon", "pdtrc", None), ("mission-mars", "pdtrc", None),
+                      ("buffer-test-moon", "pdtrc", None), ("buffer-test-mars", "pdtrc", None),
+                      ("rejection-moon", "pdtrc", None))
+
+
+def best_law_config(key: RunKey):
+    """Run ``key`` with :data:`BEST_LAW_29` on top of its defaults."""
+    from sgo_drake.scenarios import apply_override
+
+    config = run_config(key)
+    for name, value in BEST_LAW_29.items():
+        config = apply_override(config, f"{name}={value!r}")
+    return config
+
+
+def _best_law_metric(key: RunKey, backend: str = "compiled") -> float:
+    """Worker: landing_force_error_max of ``key`` with the best law (29) found (nan if
+    the run fails: the line then says so)."""
+    from sgo_drake.analysis.simulate import SimulationError
+    from sgo_drake.scenarios import run
+
+    try:
+        _, metrics = run(best_law_config(key), backend=backend, progress=False)
+    except SimulationError:
+        return math.nan
+    return float(metrics["landing_force_error_max"])
+
+
+def best_law_text(value: float) -> str:
+    """The claim line's text for the best law (29) found, measured at ``value`` [N]."""
+    names = {"landing.gamma": "gamma", "landing.eta_L": "eta_L", "landing.T_d": "T_d",
+             "landing.k_p": "k_p", "landing.k_v": "k_v", "support.k_l": "k_l",
+             "support.c_l": "c_l"}
+    settings = ", ".join(f"{names[k]} = {v:.4g}" for k, v in BEST_LAW_29.items())
+    here = "the run failed" if not math.isfinite(value) else f"{value:.4g} N here"
+    return f"best law (29) found ({BEST_LAW_29_SOURCE}): {settings}: {here}"
+
+
 def run_config(key: RunKey):
     from sgo_drake.scenarios import resolve_run
 
@@ -125,42 +175,100 @@ def _execute_in_worker(key: RunKey, run_dir: str, backend: str = "compiled"):
         raise WorkerSimulationError(str(err), err.t_reached) from None
 
 
-def _save_figure_file(name: str, results: dict, configs: dict, path: str) -> None:
-    """Worker (or main process): draw figure ``name`` from its runs and write ``path``."""
+def _save_figure_file(name: str, results: dict, configs: dict | None, path: str) -> None:
+    """Worker (or main process): draw figure ``name`` from its runs and write ``path``.
+    ``configs`` None: resolved here from the run keys (a RunConfig does not pickle: it
+    holds Drake's SimulatorConfig)."""
     from sgo_drake.plotting import save_figure
 
+    if configs is None:
+        configs = {k: run_config(k) for k in FIGURES[name].runs}
     save_figure(_plot_figure(name, results, configs), path)
 
 
-def _run_parallel(keys, dirs: dict, workers: int, configs: dict, results: dict,
-                  metrics: dict, report, backend: str = "compiled", figures=()) -> None:
-    """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``,
-    then draw ``figures`` ((name, path) pairs) in the same processes.
-
-    On any exception (a failed run, KeyboardInterrupt, :class:`Interrupted`) the pool is
-    stopped (:func:`~sgo_drake.workers.stop_pool`) before the exception goes on, so the caller can remove
-    the temporary output knowing no worker still writes into it.
-    """
-    pool = spawn_pool(workers)
+@contextlib.contextmanager
+def _stopped_on_error(pool):
+    """Stop ``pool`` (if any) when the block raises, before the exception goes on."""
     try:
-        futures = {pool.submit(_execute_in_worker, k, dirs[k], backend): k for k in keys}
-        for n, fut in enumerate(concurrent.futures.as_completed(futures), 1):
-            key = futures[fut]
-            try:
-                results[key], metrics[key], wall = fut.result()
-            except WorkerSimulationError as err:
-                from sgo_drake.analysis.simulate import SimulationError
+        yield
+    except BaseException:
+        if pool is not None:
+            stop_pool(pool)
+        raise
 
-                raise SimulationError(f"{run_name(configs[key])}: {err.message}",
-                                      err.t_reached) from None
-            report(n, key, wall)
-        drawn = []
-        for name, path in figures:  # each worker gets only the runs its figure shows
-            runs = FIGURES[name].runs
-            drawn.append(pool.submit(_save_figure_file, name, {k: results[k] for k in runs},
-                                     {k: configs[k] for k in runs}, path))
-        for fut in drawn:
-            fut.result()
+
+def _warm_up() -> None:
+    """Worker: import what the runs and figures need while the parent checks the runs."""
+    import importlib
+
+    for module in ("sgo_drake.scenarios", "sgo_drake.analysis.simulate", "sgo_drake.plotting"):
+        importlib.import_module(module)
+
+
+def _run_parallel(keys, dirs: dict, pool, configs: dict, results: dict,
+                  metrics: dict, report, backend: str = "compiled", figures=(),
+                  best_law: dict | None = None) -> None:
+    """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``,
+    then draw ``figures`` ((name, path) pairs) and fill ``best_law`` (key -> the best law
+    (29)'s landing_force_error_max of that run) in the same processes.
+
+    On any exception (a failed run, KeyboardInterrupt, :class:`Interrupted`) the pool
+    (``pool``, from :func:`~sgo_drake.workers.spawn_pool`) is stopped
+    (:func:`~sgo_drake.workers.stop_pool`) before the exception goes on, so the caller can
+    remove the temporary output knowing no worker still writes into it.
+    """
+    try:
+        # as many tasks in flight as workers, the rest queued here: a figure whose runs are
+        # done goes before the runs still waiting, the best-law runs (no result needed)
+        # fill the end
+        runs = list(keys)
+        laws = list(best_law or {})
+        waiting = list(figures)
+        ready_figures = []
+        in_flight = {}  # future -> ("run", key) | ("figure", name) | ("law", key)
+        workers = getattr(pool, "_max_workers", 2)
+
+        def refill():
+            while len(in_flight) < workers and (ready_figures or runs or laws):
+                if ready_figures:
+                    name, path = ready_figures.pop(0)
+                    fut = pool.submit(_save_figure_file, name, {
+                        k: results[k] for k in FIGURES[name].runs}, None, path)
+                    in_flight[fut] = ("figure", name)
+                elif runs:
+                    key = runs.pop(0)
+                    in_flight[pool.submit(_execute_in_worker, key, dirs[key], backend)] = \
+                        ("run", key)
+                else:
+                    key = laws.pop(0)
+                    in_flight[pool.submit(_best_law_metric, key, backend)] = ("law", key)
+
+        refill()
+        n = 0
+        while in_flight:
+            done, _ = concurrent.futures.wait(in_flight,
+                                              return_when=concurrent.futures.FIRST_COMPLETED)
+            for fut in done:
+                kind, what = in_flight.pop(fut)
+                if kind == "run":
+                    try:
+                        results[what], metrics[what], wall = fut.result()
+                    except WorkerSimulationError as err:
+                        from sgo_drake.analysis.simulate import SimulationError
+
+                        raise SimulationError(f"{run_name(configs[what])}: {err.message}",
+                                              err.t_reached) from None
+                    n += 1
+                    report(n, what, wall)
+                    for f in [f for f in waiting
+                              if all(k in results for k in FIGURES[f[0]].runs)]:
+                        waiting.remove(f)
+                        ready_figures.append(f)
+                elif kind == "law":
+                    best_law[what] = fut.result()
+                else:
+                    fut.result()
+            refill()
     except BaseException:
         stop_pool(pool)
         raise
@@ -181,12 +289,17 @@ class Claim:
     holds: bool
     unit: str = ""
     note: str = ""
+    key: tuple = ()  # the run the claim reads
+    best_law_29: str = ""  # a failing PdTRC landing claim: the best law (29) found
 
     def as_dict(self):
         ours = _json_safe(self.ours)
-        return {"figure": self.figure, "paper": self.paper, "claim": self.claim,
-                "metric": self.metric, "ours": ours, "unit": self.unit,
-                "holds": "yes" if self.holds else "no", "note": self.note}
+        out = {"figure": self.figure, "paper": self.paper, "claim": self.claim,
+               "metric": self.metric, "ours": ours, "unit": self.unit,
+               "holds": "yes" if self.holds else "no", "note": self.note}
+        if self.best_law_29:
+            out["best_law_29"] = self.best_law_29
+        return out
 
 
 def _le(value, bound):
@@ -208,7 +321,7 @@ def figure_claims(name: str, metrics: dict, configs: dict) -> list:
     def add(claim, metric, key, bound_fn, unit="", note="", value=None):
         v = float(metrics[key][metric]) if value is None else float(value)
         rows.append(Claim(name, spec.paper, claim, f"{metric} ({'/'.join(k for k in key if k)})",
-                          v, bound_fn(v), unit, note))
+                          v, bound_fn(v), unit, note, key=tuple(key)))
 
     if name == "observer":
         obs = configs[spec.runs[0]].params.observer
@@ -425,6 +538,11 @@ def summary_markdown(claims: list, wall_time: float, n_runs: int, jobs: int) -> 
         lines.append("| " + " | ".join(str(x).replace("|", "\\|") for x in cells) + " |")
     held = sum(c.holds for c in claims)
     lines += ["", f"{held} of {len(claims)} claims hold."]
+    laws = [c for c in claims if c.best_law_29]
+    if laws:
+        lines += ["", "Failing PdTRC landing claims with the best law (29) setting our search "
+                  "found (`studies/landing-law.yaml`; the same run with these overrides):", ""]
+        lines += [f"- {c.paper}, {c.claim}: {c.best_law_29}" for c in laws]
     return "\n".join(lines) + "\n"
 
 
@@ -479,10 +597,17 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
             print(f"sgo-drake reproduce: {reservation.note_line()}", file=progress,
                   flush=True)
         keys = list(dict.fromkeys(k for n in names for k in FIGURES[n].runs))
-        configs = {k: run_config(k) for k in keys}  # validates before any simulation
+        parallel = jobs > 1 and len(keys) > 1 and (os.cpu_count() or 1) > 1
+        pool = None
+        if parallel:  # the workers import pydrake while this process checks the runs
+            pool = spawn_pool(min(jobs, len(keys)))
+            for _ in range(min(jobs, len(keys))):
+                pool.submit(_warm_up)
+        with _stopped_on_error(pool):
+            configs = {k: run_config(k) for k in keys}  # validates before any simulation
         start = time.perf_counter()
         results, metrics = {}, {}
-        with reservation.atomic_dir() as tmp:
+        with _stopped_on_error(pool), reservation.atomic_dir() as tmp:
             dirs = {k: str(tmp / "runs" / run_name(configs[k])) for k in keys}
             total = len(keys)
 
@@ -494,18 +619,25 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
                           file=progress, flush=True)
 
             figures = [(name, str(tmp / FIGURES[name].filename)) for name in names]
-            if jobs > 1 and total > 1 and (os.cpu_count() or 1) > 1:
-                _run_parallel(keys, dirs, min(jobs, total), configs, results, metrics,
-                              report, backend, figures)
+            best_law = dict.fromkeys(k for k in LANDING_CLAIM_RUNS if k in keys)
+            if parallel:
+                _run_parallel(keys, dirs, pool, configs, results, metrics, report, backend,
+                              figures, best_law)
             else:
                 for n, key in enumerate(keys, 1):
                     results[key], metrics[key], wall = _execute(key, dirs[key], backend)
                     report(n, key, wall)
                 for name, path in figures:
                     _save_figure_file(name, results, configs, path)
+                for key in best_law:
+                    best_law[key] = _best_law_metric(key, backend)
             claims = []
             for name in names:
                 claims += figure_claims(name, metrics, configs)
+            for c in claims:  # a line per failing PdTRC landing claim
+                if not c.holds and c.key in best_law and \
+                        c.metric.startswith("landing_force_error_max"):
+                    c.best_law_29 = best_law_text(best_law[c.key])
             wall_time = time.perf_counter() - start
             (tmp / "summary.md").write_text(summary_markdown(claims, wall_time, total, jobs))
             (tmp / "summary.json").write_text(json.dumps({

@@ -8,9 +8,13 @@
 # Ranges, around the defaults (docs/model.md section 10), and why:
 # - rig.m_l 45 kg +-20 %: payload mass known to a class of lander, not to the kilogram;
 # - rig.c_r 0.05 N m s/rad +-50 %: drum friction is assumed, never measured here;
-# - pam.f1 +-0.3 % (+-56 N, 15 % of the 367.5 N the PAM holds: f1 is a large constant
-#   of the DMSP-20 fit whose terms cancel at the operating point), pam.f2, k11, k12 +-3 %
-#   (the fit's slopes), pam.b11, b12 +-30 % (the damping is assumed);
+# - the PAM fit (eq. 10) at the operating point: its terms cancel there (k11 x_p0 = -38.8 kN,
+#   k21 x_p0^2 = 19.9 kN, f1 = 18.6 kN against F_s = 367.5 N), so a few percent on one
+#   stiffness coefficient is another muscle, not an uncertain fit (a first draw with
+#   k11, k12 +-3 % made half the rigs unable to hold the load in [0, 6] bar). Varied
+#   instead: the static force pam.f1 +-55 N (+-15 % of F_s) and the pressure gain
+#   through pam.f2 +-19.5 N/bar (+-10 % of the effective 195 N/bar at the operating
+#   point), and the damping pam.b11, b12 +-30 % (assumed);
 # - support.k_l 15000 N/m, c_l 1650 N s/m +-30 %: the support is assumed;
 # - the drum torque disturbance d2 at 0 to 1.5 times its amplitude;
 # - ideal sensors: sensor noise is the subject of noise-sweep.yaml, and here it would
@@ -24,10 +28,8 @@ set:
 vary:
   rig.m_l: {uniform: [36.0, 54.0]}
   rig.c_r: {uniform: [0.025, 0.075]}
-  pam.f1: {uniform: [18498.69, 18610.01]}
-  pam.f2: {uniform: [-975.60, -918.77]}
-  pam.k11: {uniform: [-159804.1, -150495.1]}
-  pam.k12: {uniform: [5537.271, 5879.783]}
+  pam.f1: {uniform: [18499.35, 18609.35]}
+  pam.f2: {uniform: [-966.686, -927.686]}
   pam.b11: {uniform: [140.0, 260.0]}
   pam.b12: {uniform: [77.0, 143.0]}
   support.k_l: {uniform: [10500.0, 19500.0]}

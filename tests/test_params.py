@@ -145,3 +145,12 @@ def test_every_field_documents_unit_and_source():
 def test_params_are_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         RigParams().m_l = 3.0
+
+
+def test_equal_scenarios_hash_equal_and_unequal_ones_differ():
+    from sgo_drake.params import Scenario
+
+    a, b = Scenario(), Scenario()
+    assert a == b and hash(a) == hash(b) and len({a, b}) == 1
+    c = Scenario(t_final=0.7)
+    assert c != a and len({a, c}) == 2

@@ -131,3 +131,23 @@ def test_worker_simulation_errors_survive_pickling(monkeypatch):
         rep._execute_in_worker(("descent-moon", "pdtrc", "d1"), "unused")
     back = pickle.loads(pickle.dumps(info.value))
     assert back.t_reached == 0.1 and "diverged" in back.message
+
+
+def test_the_best_law_29_setting_is_the_recorded_landing_law_study_result():
+    """reproduce's "best law (29) found" overrides are the committed study's best run."""
+    import json
+    from pathlib import Path
+
+    from sgo_drake.reproduction import BEST_LAW_29, best_law_config, best_law_text
+
+    record = Path(__file__).parent.parent / "studies/results/landing-law/summary.json"
+    best = json.loads(record.read_text())["optimize"]
+    assert best["objective"] == "landing_force_error_max"
+    assert BEST_LAW_29 == best["best_values"]
+    config = best_law_config(("mission-moon", "pdtrc", None))
+    assert config.params.landing.gamma == BEST_LAW_29["landing.gamma"]
+    assert config.params.support.k_l == BEST_LAW_29["support.k_l"]
+    assert config.scenario_name == "mission-moon"
+    text = best_law_text(101.23)
+    assert text.startswith("best law (29) found (studies/landing-law.yaml")
+    assert text.endswith(": 101.2 N here") and "gamma = 31.53" in text

@@ -379,8 +379,10 @@ class _Fusion:
         return values
 
 
-#: a stage costs about as much as evaluating this many characters of printed expression
-#: (one SymbolicVectorSystem evaluation, about 1.5 us, against about 1 ns per character)
+#: A cut (one more SymbolicVectorSystem evaluation, its ports and cache) pays when the
+#: repetition it saves exceeds this many characters of printed expression (about 1 ns of
+#: Evaluate each): the fastest of 0, 1500, 3000, 5000, 7000, 10000, 20000, 40000 and no
+#: cut on full runs of five loops (descent, landing, mission, rejection, FF-PID landing).
 STAGE_COST_CHARS = 10000
 
 

@@ -23,6 +23,7 @@ Conventions:
 from __future__ import annotations
 
 import math
+import textwrap
 
 import numpy as np
 
@@ -194,7 +195,13 @@ def metric_vs_parameter_figure(spec, rows: list, metric: str | None = None,
     ok, failed = _split(rows)
     bound, bound_text = _bound(spec, metric)
     fig, axes = _panels(len(parameters))
+    values = np.asarray(_column(ok, metric), float)
+    values = values[np.isfinite(values)]
+    # a metric spanning decades (one runaway run among many near the bound) on a log axis
+    log_axis = values.size > 1 and values.min() > 0 and values.max() > 100 * values.min()
     for ax, name in zip(axes, parameters):
+        if log_axis:
+            ax.set_yscale("log")
         for j, c in enumerate(_controllers(spec, ok)):
             sel = _of(ok, c)
             style = controller_style(c, j) if c is not None else {"color": "C0"}
@@ -292,8 +299,10 @@ def pass_fail_map_figure(spec, rows: list, x: str | None = None, y: str | None =
         ax.legend(fontsize=7, loc="best")
     passes = _passes(spec, metric, ok)
     rate = f"{passes.mean():.0%}" if ok else "-"
-    fig.suptitle(f"{spec.scenario}: {bound_text}: pass rate {rate} "
-                 f"({int(passes.sum())} of {len(ok)} ok runs)", fontsize=10)
+    title = (f"{spec.scenario}: {bound_text}: pass rate {rate} "
+             f"({int(passes.sum())} of {len(ok)} ok runs)")
+    width = max(40, int(11 * fig.get_figwidth()))  # characters that fit at 10 pt
+    fig.suptitle(textwrap.fill(title, width), fontsize=10)
     return fig
 
 

@@ -151,8 +151,9 @@ def summary_markdown(summary: dict) -> str:
         return f"{v:.4g}" if isinstance(v, float) else str(v)
 
     s = summary["status"]
-    lines = [f"# Study: {summary['scenario']} ({summary['controller'] or 'default'} "
-             "controller)", "",
+    controllers = ", ".join(summary["by_controller"]) if summary.get("by_controller") \
+        else (summary["controller"] or "default")
+    lines = [f"# Study: {summary['scenario']} (controller: {controllers})", "",
              f"{summary['runs']} of {summary['planned_runs']} runs: {s['ok']} ok, "
              f"{s['failed']} failed, {s['diverged']} diverged, {s['timeout']} timeout. "
              f"Varied: {', '.join(summary['varied'])}; seed {summary['seed']}.", "",
