@@ -11,7 +11,6 @@ the full plant (paper eqs. 8-10) linearised about the landing rest point. The QP
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -497,10 +496,7 @@ class LandingMpcController(MpcLeafSystem):
 
     def solve(self, z0, v_prev):
         """Solve this period's QP. Returns (result, wall time [s]); updates the cost only."""
-        self.linear_cost.evaluator().UpdateCoefficients(self.gradient(z0, v_prev), 0.0)
-        start = time.perf_counter()
-        result = self.solver.Solve(self.prog, None, self.solver_options)
-        return result, time.perf_counter() - start
+        return self.solve_qp(self.gradient(z0, v_prev))
 
     def _update(self, context, discrete_state):
         est = self._estimate(context)

@@ -183,17 +183,24 @@ class MpcLeafSystem(LeafSystem):
     def _estimate(context):
         return context.get_discrete_state(_ESTIMATE).get_value()
 
+    def solve_qp(self, gradient):
+        """Solve the QP with this period's linear cost ``gradient`` by the solver.
+        Returns (result, wall time [s]); updates the cost only."""
+        self.linear_cost.evaluator().UpdateCoefficients(gradient, 0.0)
+        start = time.perf_counter()
+        result = self.solver.Solve(self.prog, None, self.solver_options)
+        return result, time.perf_counter() - start
+
     def _period_solution(self, gradient):
         """(the QP's variables or None, wall time [s]) for this period's ``gradient``: in
         closed form when no bound is active (``closed_form``), else by the solver."""
-        self.linear_cost.evaluator().UpdateCoefficients(gradient, 0.0)
-        start = time.perf_counter()
         if self.closed_form:
+            start = time.perf_counter()
             w = self.closed_form_solution(gradient)
             if w is not None:
+                self.linear_cost.evaluator().UpdateCoefficients(gradient, 0.0)
                 return w, time.perf_counter() - start
-        result = self.solver.Solve(self.prog, None, self.solver_options)
-        wall = time.perf_counter() - start
+        result, wall = self.solve_qp(gradient)
         return (result.GetSolution(self.decision_variables) if result.is_success() else None,
                 wall)
 
@@ -414,11 +421,8 @@ class OutputFeedbackMpcController(MpcLeafSystem):
 
     def solve(self, omega_hat, d_hat, tau_prev, omega_ref, omega_ref_dot):
         """Solve this period's QP. Returns (result, wall time [s]); updates the cost only."""
-        self.linear_cost.evaluator().UpdateCoefficients(
-            self.gradient(omega_hat, d_hat, tau_prev, omega_ref, omega_ref_dot), 0.0)
-        start = time.perf_counter()
-        result = self.solver.Solve(self.prog, None, self.solver_options)
-        return result, time.perf_counter() - start
+        return self.solve_qp(self.gradient(omega_hat, d_hat, tau_prev, omega_ref,
+                                           omega_ref_dot))
 
     def _update(self, context, discrete_state):
         est = self._estimate(context)
