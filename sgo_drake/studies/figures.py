@@ -381,5 +381,27 @@ def worst_runs_figure(spec, rows: list, k: int = 3, metric: str | None = None):
     return fig
 
 
-__all__ = ["metric_vs_parameter_figure", "pass_fail_map_figure", "worst_runs_figure",
-           "numeric_parameters", "spearman"]
+
+
+def pareto_figure(spec, rows: list, front: dict):
+    """Every ok run in the two ``pareto`` metrics, the front marked and joined."""
+    a, b = front["metrics"]
+    fig, ax = subplots(figsize=(6.5, 4.5))
+    ok = [(_number(r[a]), _number(r[b])) for r in rows if r["status"] == "ok"]
+    ok = np.array([p for p in ok if all(math.isfinite(v) for v in p)]).reshape(-1, 2)
+    ax.scatter(ok[:, 0], ok[:, 1], s=8, color="0.6", label=f"ok runs ({len(ok)})")
+    xy = np.array([[p[a], p[b]] for p in front["front"]], float).reshape(-1, 2)
+    ax.plot(xy[:, 0], xy[:, 1], "o-", color="C3", ms=4, label=f"Pareto front ({len(xy)})")
+    bound, _ = _bound(spec, a)
+    if bound is not None:
+        ax.axvline(bound, color="C2", ls="--", label=f"{a} = {bound:g} {SPEC_BOUNDS[a][1]}")
+    ax.set_xscale("log")
+    ax.set_xlabel(a)
+    ax.set_ylabel(b)
+    ax.set_title(f"{spec.scenario}: {spec.description or 'study'}", fontsize=9)
+    ax.legend(fontsize=8)
+    return fig
+
+
+__all__ = ["metric_vs_parameter_figure", "pareto_figure", "pass_fail_map_figure",
+           "worst_runs_figure", "numeric_parameters", "spearman"]

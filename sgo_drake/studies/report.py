@@ -47,7 +47,6 @@ def _sorted_unique(rows: list) -> list:
 
 
 def summarize(spec, rows: list) -> dict:
-
     rows = _sorted_unique(rows)
     counts = {s: sum(r["status"] == s for r in rows) for s in
               ("ok", "failed", "diverged", "timeout")}
@@ -118,28 +117,6 @@ def pareto_front(spec, rows: list) -> dict:
             "front": [{"run": int(r["run"]), a: json_value(x), b: json_value(y),
                        "values": {n: json_value(_number(r[n])) for n in spec.varied}}
                       for x, y, r in front]}
-
-
-def pareto_figure(spec, rows: list, front: dict):
-    """Every ok run in the two ``pareto`` metrics, the front marked and joined."""
-    from sgo_drake.plotting import subplots
-
-    a, b = front["metrics"]
-    fig, ax = subplots(figsize=(6.5, 4.5))
-    ok = [(_number(r[a]), _number(r[b])) for r in rows if r["status"] == "ok"]
-    ok = np.array([p for p in ok if all(math.isfinite(v) for v in p)]).reshape(-1, 2)
-    ax.scatter(ok[:, 0], ok[:, 1], s=8, color="0.6", label=f"ok runs ({len(ok)})")
-    xy = np.array([[p[a], p[b]] for p in front["front"]], float).reshape(-1, 2)
-    ax.plot(xy[:, 0], xy[:, 1], "o-", color="C3", ms=4, label=f"Pareto front ({len(xy)})")
-    if a in SPEC_BOUNDS:
-        bound = float(getattr(spec.resolve().params.specs, SPEC_BOUNDS[a][0]))
-        ax.axvline(bound, color="C2", ls="--", label=f"{a} = {bound:g} {SPEC_BOUNDS[a][1]}")
-    ax.set_xscale("log")
-    ax.set_xlabel(a)
-    ax.set_ylabel(b)
-    ax.set_title(f"{spec.scenario}: {spec.description or 'study'}", fontsize=9)
-    ax.legend(fontsize=8)
-    return fig
 
 
 def summary_markdown(summary: dict) -> str:
@@ -281,32 +258,32 @@ def write_final(out: Path, spec, cols: list, rows: list, *, wall_time_s: float,
         summary["optimize"] = optimize_summary(spec, rows, optimizer)
     if spec.pareto:
         summary["pareto"] = pareto_front(spec, rows)
-    atomic_write_text(out / "summary.json", dumps_json(summary) + "\n", force=True)
-    atomic_write_text(out / "summary.md", summary_markdown(summary), force=True)
-    buf = io.BytesIO()
-    histograms(spec, rows).savefig(buf, format="png", dpi=100)
-    atomic_write_bytes(out / "histograms.png", buf.getvalue(), force=True)
-    figures = {"metric_vs_parameter.png": lambda: figures_module.metric_vs_parameter_figure(
-                   spec, rows),
-               "pass_fail_map.png": lambda: figures_module.pass_fail_map_figure(spec, rows),
-               "worst_runs.png": lambda: figures_module.worst_runs_figure(spec, rows)}
-    if spec.pareto:
-        figures["pareto.png"] = lambda: pareto_figure(spec, rows, summary["pareto"])
-    from sgo_drake.studies import figures as figures_module
+    from sgo_drake.studies import figures
 
+    def write_png(name, fig):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=100)
+        atomic_write_bytes(out / name, buf.getvalue(), force=True)
+
+    write_png("histograms.png", histograms(spec, rows))
+    drawings = {"metric_vs_parameter.png": lambda: figures.metric_vs_parameter_figure(spec,
+                                                                                   rows),
+                "pass_fail_map.png": lambda: figures.pass_fail_map_figure(spec, rows),
+                "worst_runs.png": lambda: figures.worst_runs_figure(spec, rows)}
+    if spec.pareto:
+        drawings["pareto.png"] = lambda: figures.pareto_figure(spec, rows, summary["pareto"])
     notes = {}
-    for name, draw in figures.items():
+    for name, draw in drawings.items():
         try:
             fig = draw()
         except ValueError as err:  # e.g. one numeric parameter: no two-parameter map
             notes[name] = f"not drawn: {err}"
             continue
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=100)
-        atomic_write_bytes(out / name, buf.getvalue(), force=True)
+        write_png(name, fig)
     if notes:  # the summary says which figure is missing and why
         summary["figures_not_drawn"] = notes
-        atomic_write_text(out / "summary.json", dumps_json(summary) + "\n", force=True)
+    atomic_write_text(out / "summary.json", dumps_json(summary) + "\n", force=True)
+    atomic_write_text(out / "summary.md", summary_markdown(summary), force=True)
     try:
         import pandas  # noqa: F401
         import pyarrow  # noqa: F401
