@@ -205,7 +205,7 @@ def _warm_up() -> None:
         importlib.import_module(module)
 
 
-def _run_parallel(keys, dirs: dict, pool, configs: dict, results: dict,
+def _run_parallel(keys, dirs: dict, pool, workers: int, configs: dict, results: dict,
                   metrics: dict, report, backend: str = "compiled", figures=(),
                   best_law: dict | None = None) -> None:
     """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``,
@@ -226,7 +226,6 @@ def _run_parallel(keys, dirs: dict, pool, configs: dict, results: dict,
         waiting = list(figures)
         ready_figures = []
         in_flight = {}  # future -> ("run", key) | ("figure", name) | ("law", key)
-        workers = getattr(pool, "_max_workers", 2)
 
         def refill():
             while len(in_flight) < workers and (ready_figures or runs or laws):
@@ -598,10 +597,10 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
                   flush=True)
         keys = list(dict.fromkeys(k for n in names for k in FIGURES[n].runs))
         parallel = jobs > 1 and len(keys) > 1 and (os.cpu_count() or 1) > 1
-        pool = None
+        pool, workers = None, min(jobs, len(keys))
         if parallel:  # the workers import pydrake while this process checks the runs
-            pool = spawn_pool(min(jobs, len(keys)))
-            for _ in range(min(jobs, len(keys))):
+            pool = spawn_pool(workers)
+            for _ in range(workers):
                 pool.submit(_warm_up)
         with _stopped_on_error(pool):
             configs = {k: run_config(k) for k in keys}  # validates before any simulation
@@ -621,8 +620,8 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
             figures = [(name, str(tmp / FIGURES[name].filename)) for name in names]
             best_law = dict.fromkeys(k for k in LANDING_CLAIM_RUNS if k in keys)
             if parallel:
-                _run_parallel(keys, dirs, pool, configs, results, metrics, report, backend,
-                              figures, best_law)
+                _run_parallel(keys, dirs, pool, workers, configs, results, metrics, report,
+                              backend, figures, best_law)
             else:
                 for n, key in enumerate(keys, 1):
                     results[key], metrics[key], wall = _execute(key, dirs[key], backend)

@@ -32,6 +32,7 @@ scalar-generic code (``docs/model.md``).
 
 from __future__ import annotations
 
+import functools
 import re
 import time
 from dataclasses import dataclass, field
@@ -62,10 +63,30 @@ def _is_python(system) -> bool:
 
 def why_not_fused(system) -> str | None:
     """None if ``system`` (a leaf) fuses into the compiled laws, else a short reason."""
+    return _fusion_check(system)[0]
+
+
+def _fusion_check(system) -> tuple:
+    """(:func:`why_not_fused`'s reason, the Expression version made to check it or None)."""
     if not _is_python(system):
         if type(system).__name__ in PURE_PRIMITIVES:
-            return None
-        return f"Drake's {type(system).__name__} runs in C++ as it is"
+            return None, None
+        return f"Drake's {type(system).__name__} runs in C++ as it is", None
+    reason = _python_leaf_reason(system)
+    if reason is not None:
+        return reason, None
+    try:
+        symbolic = system.ToSymbolicMaybe()
+    except Exception as err:  # a system may refuse Expression with its own message
+        return (f"it does not convert to Expression ({str(err).splitlines()[0][:120]})",
+                None)
+    if symbolic is None:
+        return "it does not convert to Expression (no scalar converter)", None
+    return None, symbolic
+
+
+def _python_leaf_reason(system) -> str | None:
+    """Why a Python leaf cannot fuse, before trying its conversion; None if nothing bars it."""
     if getattr(system, "compiled_backend", True) is False:
         return "it opts out of the compiled backend"
     if system.num_discrete_state_groups() or system.num_abstract_states():
@@ -80,12 +101,6 @@ def why_not_fused(system) -> str | None:
             return f"output port {system.get_output_port(j).get_name()!r} is abstract-valued"
     if system.GetWitnessFunctions(system.CreateDefaultContext()):
         return "it has witness functions"
-    try:
-        symbolic = system.ToSymbolicMaybe()
-    except Exception as err:  # a system may refuse Expression with its own message
-        return f"it does not convert to Expression ({str(err).splitlines()[0][:120]})"
-    if symbolic is None:
-        return "it does not convert to Expression (no scalar converter)"
     return None
 
 
@@ -122,18 +137,24 @@ class LeafLaws:
     xdot: np.ndarray
     outputs: list
 
+    @functools.cached_property
+    def printed(self) -> str:
+        """The laws as text (what the cut heuristic counts variable readings in)."""
+        return " ".join(str(e) for e in _stack([self.xdot] + self.outputs))
 
-def leaf_laws(system, t: Variable) -> LeafLaws:
-    """Evaluate ``system.ToSymbolic()`` on symbolic time ``t``, state and inputs."""
+
+def leaf_laws(system, t: Variable, symbolic=None) -> LeafLaws:
+    """Evaluate ``system.ToSymbolic()`` (or ``symbolic``, that conversion made already) on
+    symbolic time ``t``, state and inputs."""
     # numpy's object ufuncs (np.sin on an Expression) report floating-point flags that
     # Drake's symbolic code leaves set: no number is computed here, so they mean nothing
     with np.errstate(all="ignore"):
-        return _leaf_laws(system, t)
+        return _leaf_laws(system, t, symbolic)
 
 
-def _leaf_laws(system, t: Variable) -> LeafLaws:
+def _leaf_laws(system, t: Variable, symbolic=None) -> LeafLaws:
     name = system.get_name()
-    sym = system.ToSymbolic()
+    sym = system.ToSymbolic() if symbolic is None else symbolic
     ctx = sym.CreateDefaultContext()
     ctx.SetTime(Expression(t))
     nx = system.num_continuous_states()
@@ -388,9 +409,8 @@ STAGE_COST_CHARS = 10000
 
 def _occurrences(laws: LeafLaws, i: int) -> int:
     """How often the variables of input ``i`` appear in the printed laws of a leaf."""
-    text = " ".join(str(e) for e in _stack([laws.xdot] + laws.outputs))
-    return sum(len(re.findall(r"(?<![\w.])" + re.escape(v.get_name()) + r"(?![\w(])", text))
-               for v in laws.inputs[i])
+    return sum(len(re.findall(r"(?<![\w.])" + re.escape(v.get_name()) + r"(?![\w(])",
+                              laws.printed)) for v in laws.inputs[i])
 
 
 def _readings(diagram, fused_ids, laws) -> dict:
@@ -406,11 +426,12 @@ def _readings(diagram, fused_ids, laws) -> dict:
     return readings
 
 
-def _choose_cuts(diagram, fused: list) -> _Fusion:
+def _choose_cuts(diagram, fused: list, symbolic: dict) -> _Fusion:
     """Fuse ``fused``, cutting greedily the shared signal whose repetition costs the most,
-    (readings - 1) x (printed size of its expression), while that exceeds a stage's cost."""
+    (readings - 1) x (printed size of its expression), while that exceeds a stage's cost.
+    ``symbolic``: id(system) -> its Expression version where the check already made it."""
     t = Variable("t")
-    laws = {id(s): leaf_laws(s, t) for s in fused}
+    laws = {id(s): leaf_laws(s, t, symbolic.get(id(s))) for s in fused}
     by_id = {id(s): s for s in fused}
     shared = {key: n for key, n in _readings(diagram, set(by_id), laws).items() if n >= 2}
     cuts = set()
@@ -431,17 +452,17 @@ def _choose_cuts(diagram, fused: list) -> _Fusion:
 def _compile_diagram(diagram, result: CompiledLoop, path=""):
     builder = DiagramBuilder()
     systems = list(diagram.GetSystems())
-    fused = []
+    fused, symbolic = [], {}
     for system in systems:
         if isinstance(system, Diagram):
             continue
-        reason = why_not_fused(system)
+        reason, symbolic[id(system)] = _fusion_check(system)
         if reason is None:
             fused.append(system)
             result._source_systems.append(system)
         elif _is_python(system):
             result.kept[path + system.get_name()] = reason
-    fusion = _choose_cuts(diagram, fused)
+    fusion = _choose_cuts(diagram, fused, symbolic)
     new_of = {}
     for system in systems:  # the systems that are not fused, in their order
         if id(system) in fusion.fused_ids:
