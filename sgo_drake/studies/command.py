@@ -79,5 +79,7 @@ def cmd_study(args) -> int:
     s = summary["status"]
     print(f"sgo-drake study: {summary['runs']} runs: {s['ok']} ok, {s['failed']} failed, "
           f"{s['diverged']} diverged, {s['timeout']} timeout; wrote {args.out}/results.csv, "
-          "summary.json, summary.md, histograms.png")
+          "summary.json, summary.md and the figures (histograms.png, metric_vs_parameter.png, "
+          "pass_fail_map.png, worst_runs.png, pareto.png if asked; summary.json names any "
+          "not drawn)")
     return 0
