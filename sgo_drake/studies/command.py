@@ -22,10 +22,11 @@ def add_study_parser(sub) -> None:
     p = sub.add_parser(
         "study", help="run a Monte Carlo or grid study of one scenario from a YAML spec",
         description="Run every run of a study spec (scenario, controller, fixed set:, "
-                    "vary: distributions with samples:, or grid:, seed, metrics, "
-                    "time_limit_s) and write DIR/results.csv row by row, then "
-                    "results.parquet (with pyarrow), summary.json, summary.md and "
-                    "histograms.png. Failed, diverged and timed-out runs are rows too. "
+                    "vary: distributions with samples:, grid: or both crossed, seed, "
+                    "metrics, time_limit_s, controller_model, pareto, or optimize:) and "
+                    "write DIR/results.csv row by row, then results.parquet (with "
+                    "pyarrow), summary.json, summary.md and the figures (histograms, "
+                    "metric vs parameter, pass/fail map, worst runs, Pareto front). Failed, diverged and timed-out runs are rows too. "
                     "Exit 0 when the study completed, 2 for a bad spec, 130 on Ctrl-C "
                     "(rows written so far stay: --resume continues).")
     p.add_argument("spec", metavar="SPEC.yaml", help="study spec file")
