@@ -166,13 +166,19 @@ class WorkerSimulationError(Exception):
 
 
 def _execute_in_worker(key: RunKey, run_dir: str, backend: str = "compiled"):
-    """:func:`_execute` for a process pool: simulation errors come back picklable."""
+    """:func:`_execute` for a process pool; returns (metrics, info, wall), a few hundred
+    bytes: the signals stay in ``run_dir``/signals.csv. Everything a worker sends back
+    must stay under the pipe's atomic write size (PIPE_BUF, 4 KiB): a worker stopped while
+    it writes a larger message (a 200 kB result) leaves half of it in the pipe, the pool's
+    manager thread waits for the rest for ever and the interpreter's exit, which joins that
+    thread, hangs. Simulation errors come back picklable."""
     from sgo_drake.analysis.simulate import SimulationError
 
     try:
-        return _execute(key, run_dir, backend)
+        result, metrics, wall = _execute(key, run_dir, backend)
     except SimulationError as err:
         raise WorkerSimulationError(str(err), err.t_reached) from None
+    return metrics, result.info, wall
 
 
 def _save_figure_file(name: str, results: dict, configs: dict | None, path: str) -> None:
@@ -184,6 +190,17 @@ def _save_figure_file(name: str, results: dict, configs: dict | None, path: str)
     if configs is None:
         configs = {k: run_config(k) for k in FIGURES[name].runs}
     save_figure(_plot_figure(name, results, configs), path)
+
+
+def _save_figure_from_runs(name: str, runs: dict, path: str) -> None:
+    """Worker: :func:`_save_figure_file` from the runs' files, ``runs`` = {key: (run dir,
+    info)}, so that the task sent to the worker stays small (see
+    :func:`_execute_in_worker`)."""
+    from sgo_drake.analysis.simulate import SimulationResult
+
+    results = {k: SimulationResult.read_csv(Path(d) / "signals.csv", info)
+               for k, (d, info) in runs.items()}
+    _save_figure_file(name, results, None, path)
 
 
 @contextlib.contextmanager
@@ -205,12 +222,12 @@ def _warm_up() -> None:
         importlib.import_module(module)
 
 
-def _run_parallel(keys, dirs: dict, pool, workers: int, configs: dict, results: dict,
-                  metrics: dict, report, backend: str = "compiled", figures=(),
+def _run_parallel(keys, dirs: dict, pool, workers: int, configs: dict, metrics: dict,
+                  report, backend: str = "compiled", figures=(),
                   best_law: dict | None = None) -> None:
-    """Run ``keys`` in ``workers`` spawned processes, filling ``results`` and ``metrics``,
-    then draw ``figures`` ((name, path) pairs) and fill ``best_law`` (key -> the best law
-    (29)'s landing_force_error_max of that run) in the same processes.
+    """Run ``keys`` in ``workers`` spawned processes, filling ``metrics``, then draw
+    ``figures`` ((name, path) pairs) from the runs' files and fill ``best_law`` (key -> the
+    best law (29)'s landing_force_error_max of that run) in the same processes.
 
     On any exception (a failed run, KeyboardInterrupt, :class:`Interrupted`) the pool
     (``pool``, from :func:`~sgo_drake.workers.spawn_pool`) is stopped
@@ -225,14 +242,15 @@ def _run_parallel(keys, dirs: dict, pool, workers: int, configs: dict, results: 
         laws = list(best_law or {})
         waiting = list(figures)
         ready_figures = []
+        infos = {}  # key -> the run's info, once it is done
         in_flight = {}  # future -> ("run", key) | ("figure", name) | ("law", key)
 
         def refill():
             while len(in_flight) < workers and (ready_figures or runs or laws):
                 if ready_figures:
                     name, path = ready_figures.pop(0)
-                    fut = pool.submit(_save_figure_file, name, {
-                        k: results[k] for k in FIGURES[name].runs}, None, path)
+                    fut = pool.submit(_save_figure_from_runs, name, {
+                        k: (dirs[k], infos[k]) for k in FIGURES[name].runs}, path)
                     in_flight[fut] = ("figure", name)
                 elif runs:
                     key = runs.pop(0)
@@ -251,7 +269,7 @@ def _run_parallel(keys, dirs: dict, pool, workers: int, configs: dict, results: 
                 kind, what = in_flight.pop(fut)
                 if kind == "run":
                     try:
-                        results[what], metrics[what], wall = fut.result()
+                        metrics[what], infos[what], wall = fut.result()
                     except WorkerSimulationError as err:
                         from sgo_drake.analysis.simulate import SimulationError
 
@@ -260,7 +278,7 @@ def _run_parallel(keys, dirs: dict, pool, workers: int, configs: dict, results: 
                     n += 1
                     report(n, what, wall)
                     for f in [f for f in waiting
-                              if all(k in results for k in FIGURES[f[0]].runs)]:
+                              if all(k in infos for k in FIGURES[f[0]].runs)]:
                         waiting.remove(f)
                         ready_figures.append(f)
                 elif kind == "law":
@@ -620,8 +638,8 @@ def reproduce(out_dir, only=None, jobs: int | None = None, force: bool = False,
             figures = [(name, str(tmp / FIGURES[name].filename)) for name in names]
             best_law = dict.fromkeys(k for k in LANDING_CLAIM_RUNS if k in keys)
             if parallel:
-                _run_parallel(keys, dirs, pool, workers, configs, results, metrics, report,
-                              backend, figures, best_law)
+                _run_parallel(keys, dirs, pool, workers, configs, metrics, report, backend,
+                              figures, best_law)
             else:
                 for n, key in enumerate(keys, 1):
                     results[key], metrics[key], wall = _execute(key, dirs[key], backend)

@@ -151,3 +151,29 @@ def test_the_best_law_29_setting_is_the_recorded_landing_law_study_result():
     text = best_law_text(101.23)
     assert text.startswith("best law (29) found (studies/landing-law.yaml")
     assert text.endswith(": 101.2 N here") and "gamma = 31.53" in text
+
+
+def test_a_worker_sends_back_less_than_an_atomic_pipe_write_and_figures_read_the_files(
+        tmp_path):
+    """What a worker returns stays under PIPE_BUF (4096 bytes), so a worker stopped while
+    it writes cannot leave half a message for the pool to wait on for ever (the 200 kB
+    result did: interpreter exit hung after SIGTERM); the figure drawn in a worker from
+    the runs' files is byte for byte the one drawn from the results in memory."""
+    import pickle
+
+    import sgo_drake.reproduction as rep
+
+    spec = FIGURES["observer"]
+    results, infos = {}, {}
+    for key in spec.runs:
+        results[key], _, _ = rep._execute(key, str(tmp_path / rep.run_name(
+            rep.run_config(key))))
+        back = rep._execute_in_worker(key, str(tmp_path / "again" / str(len(infos))))
+        assert len(pickle.dumps(back)) < 4096
+        metrics, infos[key], wall = back
+        assert infos[key]["controller"] == key[1] and wall > 0
+    rep._save_figure_file("observer", results, None, str(tmp_path / "memory.png"))
+    rep._save_figure_from_runs("observer", {
+        k: (str(tmp_path / rep.run_name(rep.run_config(k))), infos[k]) for k in spec.runs},
+        str(tmp_path / "files.png"))
+    assert (tmp_path / "memory.png").read_bytes() == (tmp_path / "files.png").read_bytes()

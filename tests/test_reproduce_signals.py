@@ -204,7 +204,11 @@ def test_sigterm_during_reproduce_raises_interrupted_and_leaves_nothing(tmp_path
         Path(run_dir).mkdir(parents=True)
         (Path(run_dir) / "signals.csv").write_text("t\n")  # a partial output
         started.set()
-        time.sleep(30)
+        # short sleeps, as a run returns to the interpreter often: the kernel may hand the
+        # signal to the killer thread, and then a single long sleep of the main thread is
+        # not interrupted; the Python handler runs at its next bytecode
+        for _ in range(600):
+            time.sleep(0.05)
         raise AssertionError("not interrupted")
 
     monkeypatch.setattr(rep, "_execute", slow)

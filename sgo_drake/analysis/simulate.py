@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -18,6 +20,9 @@ from sgo_drake.catalog import check_backend
 from sgo_drake.diagrams.compiled import CompileError, compile_loop, root_state_index
 from sgo_drake.diagrams.signals import SIGNAL_UNITS
 from sgo_drake.params import copy_simulator_config
+
+
+_CSV_HEADER = re.compile(r"^\s*(.*?)\s*\[(.*)\]\s*$")  # "name [unit]"
 
 
 class SimulationError(RuntimeError):
@@ -71,6 +76,36 @@ class SimulationResult:
             writer.writerow(self.csv_header())
             for row in columns:
                 writer.writerow([repr(float(v)) for v in row])
+
+    @classmethod
+    def read_csv(cls, path, info: dict | None = None) -> "SimulationResult":
+        """The result :meth:`write_csv` wrote to ``path`` (values exact: written with
+        ``repr``), with ``info`` (the CSV holds only the signals)."""
+        path = Path(path)
+        with open(path, newline="") as fh:
+            reader = csv.reader(fh)
+            try:
+                header = next(reader)
+            except StopIteration:
+                raise ValueError(f"{path} is empty: expected a header row "
+                                 "'name [unit],...'") from None
+            names, units = [], {}
+            for cell in header:
+                match = _CSV_HEADER.match(cell)
+                name = match.group(1) if match else cell.strip()
+                names.append(name)
+                if match and match.group(2) != "-":
+                    units[name] = match.group(2)
+            rows = [row for row in reader if row]
+        if "t" not in names:
+            raise ValueError(f"{path} has no column 't [s]': not a signals.csv of sgo-drake")
+        try:
+            data = np.array(rows, dtype=float).reshape(len(rows), len(names))
+        except ValueError as err:
+            raise ValueError(f"{path} has a row that is not {len(names)} numbers: {err}") \
+                from None
+        return cls({name: data[:, i] for i, name in enumerate(names)}, units,
+                   dict(info or {}))
 
 
 def _derived_signals(signals: dict, closed_loop) -> None:

@@ -29,9 +29,7 @@ the landing phase from t = 0; a descent-only run never touches down).
 
 from __future__ import annotations
 
-import csv
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,9 +60,6 @@ PATHS = {
     "frame": f"{ROOT}/frame",
     "lamp": f"{ROOT}/touchdown_lamp",      # visible from touchdown on
 }
-
-_HEADER = re.compile(r"^\s*(.*?)\s*\[(.*)\]\s*$")
-
 
 # ----------------------------------------------------------------------------------------
 # Run data
@@ -111,28 +106,13 @@ def _stroke(params) -> float:
 
 def read_signals_csv(path) -> dict:
     """Columns of a ``signals.csv`` (header ``name [unit]``) as float arrays by name."""
-    path = Path(path)
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = next(reader)
-        except StopIteration:
-            raise ValueError(f"{path} is empty: expected a header row 'name [unit],...'") \
-                from None
-        names = []
-        for cell in header:
-            match = _HEADER.match(cell)
-            names.append(match.group(1) if match else cell.strip())
-        rows = [row for row in reader if row]
-    if "t" not in names:
-        raise ValueError(f"{path} has no column 't [s]': not a signals.csv of sgo-drake")
-    try:
-        data = np.array(rows, dtype=float).reshape(len(rows), len(names))
-    except ValueError as err:
-        raise ValueError(f"{path} has a row that is not {len(names)} numbers: {err}") from None
-    if len(rows) < 2:
-        raise ValueError(f"{path} has {len(rows)} data rows: an animation needs at least 2")
-    return {name: data[:, i] for i, name in enumerate(names)}
+    from sgo_drake.analysis.simulate import SimulationResult
+
+    signals = SimulationResult.read_csv(path).signals
+    if len(signals["t"]) < 2:
+        raise ValueError(f"{Path(path)} has {len(signals['t'])} data rows: an animation "
+                         "needs at least 2")
+    return signals
 
 
 def run_from_folder(run_dir) -> RigRun:

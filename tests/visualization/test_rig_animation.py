@@ -228,18 +228,37 @@ def _chromium():
     return None
 
 
-def screenshot(html: Path, png: Path, budget_ms: int = 10000) -> None:
-    """Open ``html`` from disk in headless chromium (software WebGL) and save a PNG."""
+def screenshot(html: Path, png: Path, budget_ms: int = 10000, attempts: int = 3,
+               timeout: float = 60.0) -> None:
+    """Open ``html`` from disk in headless chromium (software WebGL) and save a PNG.
+
+    A shot takes 2-5 s here; about one in twenty-odd chromium starts under load never
+    exits, so a start that outlives ``timeout`` is killed with its whole process group
+    (renderer and GPU processes included) and tried again, up to ``attempts`` times."""
+    import os
+    import signal
+
     browser = _chromium()
-    with tempfile.TemporaryDirectory() as profile:
-        subprocess.run(
-            [browser, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-             "--enable-unsafe-swiftshader", "--disable-background-networking",
-             "--disable-component-update", "--disable-sync", "--no-first-run",
-             f"--user-data-dir={profile}", "--window-size=1024,768",
-             f"--virtual-time-budget={budget_ms}", f"--screenshot={png}",
-             html.resolve().as_uri()],
-            check=True, timeout=120, capture_output=True)
+    for attempt in range(1, attempts + 1):
+        with tempfile.TemporaryDirectory() as profile:
+            proc = subprocess.Popen(
+                [browser, "--headless", "--no-sandbox", "--disable-gpu",
+                 "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
+                 "--window-size=1024,768", f"--virtual-time-budget={budget_ms}",
+                 f"--screenshot={png}", html.resolve().as_uri()],
+                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+            try:
+                _, err = proc.communicate(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.stderr.close()  # not communicate(): a stray child may hold the pipe
+                proc.wait()
+                continue
+            assert proc.returncode == 0, err.decode(errors="replace")[-2000:]
+            return
+    raise AssertionError(f"chromium did not exit within {timeout:g} s in {attempts} tries")
 
 
 @pytest.mark.slow
