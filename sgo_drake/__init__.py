@@ -46,7 +46,7 @@ _EXPORTS = {
     "run": "sgo_drake.scenarios",
     "compare": "sgo_drake.scenarios",
     # diagrams
-    "ClosedLoop": "sgo_drake.diagrams.descent",
+    "ClosedLoop": "sgo_drake.diagrams.loop",
     "build_descent": "sgo_drake.diagrams.descent",
     "build_landing": "sgo_drake.diagrams.landing",
     "build_mission": "sgo_drake.diagrams.mission",

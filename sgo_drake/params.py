@@ -48,7 +48,7 @@ def _num_text(v) -> str:
     return str(v) if isinstance(v, int) else f"{v:g}"
 
 
-def _range_text(meta) -> str:
+def range_text(meta) -> str:
     if meta["choices"] is not None:
         return "one of " + ", ".join(repr(c) for c in meta["choices"])
     lo, hi = meta["lo"], meta["hi"]
@@ -67,7 +67,7 @@ class ParameterTypeError(TypeError, ValueError):
     """
 
 
-def _short_repr(value, limit: int = 80) -> str:
+def short_repr(value, limit: int = 80) -> str:
     """``repr(value)`` on one line, cut to ``limit`` characters."""
     text = " ".join(repr(value).split())
     return text if len(text) <= limit else text[:limit - 3] + "..."
@@ -75,14 +75,14 @@ def _short_repr(value, limit: int = 80) -> str:
 
 def _fail(cls_name, name, value, allowed, unit=""):
     unit_text = f" {unit}" if unit and unit != "-" else ""
-    raise ValueError(f"{cls_name}.{name} = {_short_repr(value)} is invalid: allowed range is "
+    raise ValueError(f"{cls_name}.{name} = {short_repr(value)} is invalid: allowed range is "
                      f"{allowed}{unit_text}")
 
 
 def _fail_type(cls_name, name, value, expected):
     article = "an" if expected.__name__[:1] in "AEIOU" else "a"
     raise ParameterTypeError(
-        f"{cls_name}.{name} = {_short_repr(value)} is invalid: expected {article} "
+        f"{cls_name}.{name} = {short_repr(value)} is invalid: expected {article} "
         f"{expected.__name__}, got {type(value).__name__}")
 
 
@@ -123,7 +123,7 @@ def _coerce_number(cls_name, name, value, kind, meta):
     """``value`` as a Python ``kind`` (float or int), or ValueError naming the field."""
     ranged = meta["lo"] is not None or meta["hi"] is not None
     wanted = ("an integer" if kind is int else "a finite number") + \
-        (" in " + _range_text(meta) if ranged else "")
+        (" in " + range_text(meta) if ranged else "")
     if not _is_real(value):
         _fail(cls_name, name, value, wanted, meta["unit"])
     if kind is int and isinstance(value, numbers.Integral):
@@ -165,11 +165,11 @@ def _validate_fields(obj) -> None:
         original = value
         if expected is bool:
             if not isinstance(value, (bool, np.bool_)):
-                _fail(cls_name, f.name, value, _range_text(meta))
+                _fail(cls_name, f.name, value, range_text(meta))
             value = bool(value)
         elif expected is str:
             if not isinstance(value, str):
-                _fail(cls_name, f.name, value, _range_text(meta))
+                _fail(cls_name, f.name, value, range_text(meta))
             value = str(value)
         elif expected in (float, int):
             value = _coerce_number(cls_name, f.name, value, expected, meta)
@@ -177,13 +177,13 @@ def _validate_fields(obj) -> None:
             object.__setattr__(obj, f.name, value)
         if meta.get("choices") is not None:
             if value not in meta["choices"]:
-                _fail(cls_name, f.name, value, _range_text(meta))
+                _fail(cls_name, f.name, value, range_text(meta))
             continue
         lo, hi = meta["lo"], meta["hi"]
         bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or \
               (hi is not None and (value > hi or (meta["hi_open"] and value == hi)))
         if bad:
-            _fail(cls_name, f.name, value, _range_text(meta), meta["unit"])
+            _fail(cls_name, f.name, value, range_text(meta), meta["unit"])
 
 
 class _Validated:
@@ -857,7 +857,7 @@ def _check_yaml_scalar(where: str, value, expected) -> None:
         except ValueError:
             number = None
         if number is not None and not math.isfinite(number):
-            raise ValueError(f"{where} = {_short_repr(value)} in YAML is invalid: expected a "
+            raise ValueError(f"{where} = {short_repr(value)} in YAML is invalid: expected a "
                              f"finite float (it reads as {number!r})")
         if number is not None and _NUMBER_TEXT.fullmatch(value.strip()):
             return
@@ -873,7 +873,7 @@ def _check_yaml_scalar(where: str, value, expected) -> None:
     if expected is float and isinstance(value, int) and not isinstance(value, bool):
         ok = True
     if not ok:
-        raise ValueError(f"{where} = {_short_repr(value)} in YAML has the wrong type: "
+        raise ValueError(f"{where} = {short_repr(value)} in YAML has the wrong type: "
                          f"expected {name}")
 
 
@@ -884,7 +884,7 @@ def _check_keys(cls, data, path: str) -> None:
         return
     if not isinstance(data, dict):
         raise ValueError(f"{path or cls.__name__} must be a mapping of fields, got "
-                         f"{_short_repr(data)}")
+                         f"{short_repr(data)}")
     hints = _field_types(cls)
     for key, value in data.items():
         where = f"{path}.{key}" if path else key
@@ -902,7 +902,7 @@ def _check_keys(cls, data, path: str) -> None:
         elif expected is SimulatorConfig:
             if not isinstance(value, dict):
                 raise ValueError(f"{where} must be a mapping of fields, got "
-                                 f"{_short_repr(value)}")
+                                 f"{short_repr(value)}")
             types = {f.name: f.type for f in SimulatorConfig.__fields__}
             for sub, sub_value in value.items():
                 if sub not in types:
@@ -1019,7 +1019,7 @@ def check_yaml_text(text: str, source: str = "YAML text") -> None:
     import yaml
 
     if not isinstance(text, str):
-        raise ParameterTypeError(f"YAML data = {_short_repr(text)} is invalid: expected a "
+        raise ParameterTypeError(f"YAML data = {short_repr(text)} is invalid: expected a "
                                  f"str, got {type(text).__name__}")
     if len(text) > MAX_YAML_BYTES:
         raise YamlInputError(source, f"is larger than {MAX_YAML_BYTES} characters (1 MiB), "
@@ -1048,7 +1048,7 @@ def check_yaml_text(text: str, source: str = "YAML text") -> None:
             if getattr(event, "tag", None) is not None:
                 tag = event.tag.replace("tag:yaml.org,2002:", "!!")
                 raise YamlInputError(source, f"YAML tags are not allowed in parameter files: "
-                                     f"{_short_repr(tag, 60)} at {where}")
+                                     f"{short_repr(tag, 60)} at {where}")
             if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
                 stack.append([isinstance(event, yaml.MappingStartEvent), True, set()])
                 depth += 1

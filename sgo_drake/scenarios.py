@@ -82,7 +82,7 @@ def _nested_yaml(dotted_key: str, value_text: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _full_key(key: str) -> str:
+def full_key(key: str) -> str:
     """Allow ``rig.m_l`` for ``params.rig.m_l`` and ``t_final`` for ``scenario.t_final``."""
     import dataclasses
 
@@ -121,7 +121,7 @@ def _parse_override(assignment: str) -> tuple:
     if any(ord(c) < 32 or ord(c) == 127 for c in value):
         raise ValueError(f"--set {shown} is invalid: VALUE must be one line of YAML (it "
                          "holds a newline or another control character)")
-    full = _full_key(key)
+    full = full_key(key)
     if full.split(".")[0] == "scenario_name":
         raise ValueError(f"--set {shown} is invalid: scenario_name cannot be set; it is the "
                          "SCENARIO argument")

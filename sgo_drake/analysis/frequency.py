@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import scipy.optimize
 
-from sgo_drake.analysis.linear import (LinearModel, _plant_value, build_analysis_loop,
+from sgo_drake.analysis.linear import (LinearModel, plant_value, analysis_loop,
                                        check_linearizable, closed_loop_signals,
                                        continuous_states_by_path, linearize_closed_loop,
                                        linearize_plant, loop_transfer_model,
@@ -288,7 +288,9 @@ def analyse_loop(params, scenario, controller: str = "pdtrc", plant: str = "redu
     broken at ``break_signal``. The OF-MPC gives discrete models (``dt = h``).
     """
     # the snapshot runs the smoothed law too (PdTRC's strict law chatters in simulation)
-    closed = build_analysis_loop(params, scenario, controller, plant, nominal=nominal)
+    from sgo_drake.diagrams.descent import build_descent
+
+    closed = analysis_loop(build_descent(params, scenario, controller, plant, nominal=nominal))
     if controller != "ofmpc":  # refuse a sampled loop before simulating it
         check_linearizable(closed.diagram, closed.create_context())
     ctx = snapshot(closed, t)
@@ -298,7 +300,7 @@ def analyse_loop(params, scenario, controller: str = "pdtrc", plant: str = "redu
     loop_model = loop_transfer_model(closed, ctx, break_signal, applied_torque=applied_torque)
     state = continuous_states_by_path(closed.diagram, ctx)
     pm = linearize_plant(closed.params, scenario, plant, ["force_error", "velocity_error"],
-                         state=state, tau=_plant_value(closed, ctx, "tau"), t=ctx.get_time())
+                         state=state, tau=plant_value(closed, ctx, "tau"), t=ctx.get_time())
     if loop_model.is_discrete:  # the OF-MPC: exact sampled-data responses to continuous d
         response_model = ofmpc_sampled_data_model(
             closed.params, scenario, plant, nominal=closed.nominal,

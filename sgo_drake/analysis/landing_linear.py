@@ -55,7 +55,7 @@ import numpy as np
 from sgo_drake.analysis.frequency import (LoopAnalysis, crossing_from_below,
                                           default_frequencies, margins)
 from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, LinearModel,
-                                       NoEquilibriumError, _noise_free, _transfer_state,
+                                       NoEquilibriumError, noise_free_params,
                                        check_linearizable, continuous_states_by_path,
                                        eval_port, linearize, linearize_plant,
                                        loop_transfer_from, snapshot, trim)
@@ -134,7 +134,7 @@ def build_landing_analysis_loop(params: SgoParams, scenario, controller: str = "
             "per period) with no continuous counterpart; linearise 'pdtrc' or 'ffpid', or "
             "analyse LandingMpcController on its own as a discrete system")
     notes: list = []
-    true = _noise_free(params, notes)
+    true = noise_free_params(params, notes)
     nominal = true if nominal is None else nominal
     nominal = smooth_landing_nominal(nominal, controller, pam_law, boundary_layer, notes)
     taps = Taps(inputs, outputs, break_signal)
@@ -224,7 +224,7 @@ def _linearize_at(rest_or_snapshot, params, scenario, controller, pam_law, input
         break_signal=break_signal, nominal=nominal, boundary_layer=boundary_layer,
         diagram=diagram, fixed_phase=fixed_phase)
     ctx = loop.create_context()
-    _transfer_state(src_loop.diagram, src_ctx, loop.diagram, ctx)
+    src_loop.transfer_state(src_ctx, loop, ctx)
     u0 = np.zeros(len(inputs))
     if break_signal is not None:
         u0[inputs.index(break_signal)] = values[_BREAK_VALUE[break_signal]]

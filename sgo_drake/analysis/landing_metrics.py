@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from sgo_drake.analysis.metrics import _max_abs
+from sgo_drake.analysis.metrics import max_abs
 from sgo_drake.params import SgoParams, operating_point
 
 #: Relative tolerance within which a command counts as sitting at its limit.
@@ -127,9 +127,9 @@ def landing_metrics(result, params: SgoParams, touchdown_time: float | None = No
     compression = -result["x2"][post]
     m["max_compression"] = float(max(np.max(compression), 0.0)) if compression.size else \
         float("nan")
-    m["landing_force_error_max"] = _max_abs(force_error[post])
-    m["force_error_at_touchdown_instant"] = _max_abs(force_error[at])
-    m["landing_force_error_max_after_Td"] = _max_abs(force_error[late])
+    m["landing_force_error_max"] = max_abs(force_error[post])
+    m["force_error_at_touchdown_instant"] = max_abs(force_error[at])
+    m["landing_force_error_max_after_Td"] = max_abs(force_error[late])
     m["landing_velocity_max_after_Td"] = float(np.max(speed[late])) if np.any(late) else \
         float("nan")
     if "u_command" in result:

@@ -11,13 +11,13 @@ Operating points
 
 Linearisation
     Drake linearises between one exported input port and one exported output port, and a
-    built :class:`~sgo_drake.diagrams.descent.ClosedLoop` exports none. So
-    :func:`linearize_closed_loop` rebuilds the loop from the same pieces
-    (:func:`build_analysis_loop`: ``add_plant``, ``add_disturbances``, the controller from
-    ``DESCENT_CONTROLLERS``, ``add_torque_path``), with the chosen injection points
-    demultiplexed from one exported input ``u`` and the chosen signals multiplexed into one
-    exported output ``y``, copies the state of the given context into it by subsystem name,
-    and calls ``Linearize`` (at an equilibrium) or ``FirstOrderTaylorApproximation``.
+    built :class:`~sgo_drake.diagrams.loop.ClosedLoop` exports none. So
+    :func:`linearize_closed_loop` asks the loop's own builder for the same loop with
+    analysis taps (:func:`analysis_loop`, ``ClosedLoop.rebuild(taps=...)``): the chosen
+    injection points demultiplexed from one exported input ``u``, the chosen signals
+    multiplexed into one exported output ``y``. It copies the state of the given context
+    into it by subsystem name and calls ``Linearize`` (at an equilibrium) or
+    ``FirstOrderTaylorApproximation``.
 
     Injection inputs (all additive, SI units):
 
@@ -93,24 +93,16 @@ from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer,
                                         FirstOrderTaylorApproximation, Linearize)
 
 from sgo_drake.analysis.simulate import copy_simulator_config
-from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS, ControllerInputs
-from sgo_drake.diagrams.descent import ClosedLoop, add_disturbances, add_torque_path
-from sgo_drake.diagrams.plant import (PLANT_VARIANTS, add_plant, descent_equilibrium,
-                                      hang_at_1g)
-from sgo_drake.diagrams.signals import SignalSet, add_signal_logger
-from sgo_drake.diagrams.taps import add_error_signals, add_sum, export_signals
+from sgo_drake.diagrams.plant import add_plant, descent_equilibrium
+from sgo_drake.diagrams.taps import APPLIED_TORQUE_SIDES, Taps, add_error_signals, export_signals
 from sgo_drake.params import check_choice, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
-from sgo_drake.systems.sensors import FilteredDerivative
 
-#: Additive injection points of :func:`build_analysis_loop` (see the module docstring).
+#: Additive injection points of :func:`analysis_loop` (see the module docstring).
 INJECTIONS = ("d", "d_load", "tau_in", "n_omega")
 
 #: Signals at which the loop can be broken.
 BREAK_SIGNALS = ("tau", "omega")
-
-#: Where the controllers' ``tau_applied`` inputs are taken from.
-APPLIED_TORQUE_SIDES = ("plant", "controller")
 
 #: Default snapshot time of the descent's loop analysis (s): after T_p and T_o, before
 #: touchdown.
@@ -488,9 +480,9 @@ def snapshot(closed_loop, t: float, config=None):
     """
     if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
         raise ValueError(f"snapshot t = {t!r} is invalid: allowed range is [0, inf) s")
-    if getattr(closed_loop, "break_signal", None):
+    if closed_loop.taps is not None and closed_loop.taps.break_signal:
         raise ValueError("snapshot needs a closed loop; this loop is broken at "
-                         f"{closed_loop.break_signal!r}")
+                         f"{closed_loop.taps.break_signal!r}")
     context = closed_loop.create_context()
     if t > 0:
         cfg = copy_simulator_config(closed_loop.scenario.simulator_config
@@ -593,46 +585,10 @@ def trim(diagram, context, free_states=None, free_inputs=(), residual_states=Non
 
 
 # --------------------------------------------------------------------------------------
-# The analysis loop: build_descent's pieces with injection and break points.
+# The analysis loop: the loop's own builder, with injection and break points.
 
 
-@dataclass
-class AnalysisLoop(ClosedLoop):
-    """A :class:`ClosedLoop` rebuilt for linear analysis (see the module docstring).
-
-    ``input_names`` are the elements of the exported vector input ``u`` (absent if
-    empty), ``output_names`` the elements of the exported output ``y`` whose last element
-    is a guard (the drum speed, dropped from every LinearModel). ``ports`` maps every
-    signal name to its output port; ``controller_ports`` is the controller's
-    ``ControllerPorts``.
-    """
-
-    nominal: SgoParams = None
-    break_signal: str = None
-    applied_torque: str = "plant"
-    input_names: list = field(default_factory=list)
-    output_names: list = field(default_factory=list)
-    ports: dict = field(default_factory=dict)
-    controller_ports: object = None
-    notes: list = field(default_factory=list)
-
-    def fix_inputs(self, context, values=None) -> None:
-        """Fix the exported input ``u`` in ``context`` (zeros by default)."""
-        if self.input_names:
-            u = np.zeros(len(self.input_names)) if values is None else np.asarray(values, float)
-            self.diagram.GetInputPort("u").FixValue(context, u)
-
-    def create_context(self):
-        ctx = super().create_context()
-        self.fix_inputs(ctx)
-        return ctx
-
-    def eval(self, name: str, context) -> float:
-        """The value of signal ``name`` in a context of this loop's diagram."""
-        return eval_port(self.diagram, self.ports[name], context)
-
-
-def _noise_free(params: SgoParams, notes: list) -> SgoParams:
+def noise_free_params(params: SgoParams, notes: list) -> SgoParams:
     s = params.sensors
     if s.omega_noise_std > 0 or s.force_noise_std > 0:
         notes.append("measurement noise left out (it does not change the linearisation)")
@@ -651,165 +607,54 @@ def _smooth_nominal(nominal: SgoParams, notes: list) -> SgoParams:
     return nominal
 
 
-def build_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
-                        plant: str = "reduced", *, nominal: SgoParams | None = None,
-                        inputs=(), outputs=(), break_signal: str | None = None,
-                        applied_torque: str = "plant", drives: dict | None = None,
-                        log_period: float = 1e-3, smooth_laws: bool = True,
-                        extend=None) -> AnalysisLoop:
-    """The descent loop of ``build_descent`` with injection and break points exported.
+def analysis_loop(closed_loop, inputs=(), outputs=(), break_signal: str | None = None,
+                  applied_torque: str = "plant", smooth_laws: bool = True):
+    """``closed_loop`` (a descent loop) rebuilt by its own builder with analysis taps.
 
     Args:
-        params, scenario, controller, plant, nominal: as ``build_descent``.
+        closed_loop: a ``ClosedLoop`` of :func:`~sgo_drake.diagrams.descent.build_descent`.
         inputs: names (``INJECTIONS``, or the break signal) exported, in order, as the
-            elements of one vector input ``u``; injections neither exported nor driven are 0.
+            elements of one vector input ``u``.
         outputs: signal names exported, in order, as the elements of output ``y`` (plus a
             guard element, see the module docstring).
         break_signal: None (closed loop), ``"tau"`` or ``"omega"``.
         applied_torque: ``"plant"`` (default) or ``"controller"``: the side of the torque
             the controllers' ``tau_applied`` inputs measure.
-        drives: name -> a source System (e.g. ``Sine``) driving that injection point.
-        log_period: period of the logged signals (s).
         smooth_laws: replace PdTRC's strict law by its boundary-layer law (for Linearize).
-        extend: optional builder-style callback ``extend(builder, ports, systems)`` called
-            before ``Build`` (``ports``: signal name -> output port), to add analysis
-            systems (e.g. the sine sweep's Fourier projector).
+
+    Measurement noise is left out. Returns the rebuilt ``ClosedLoop``: ``taps`` names the
+    exported ``u`` and ``y`` elements, ``notes`` what was changed for the analysis.
     """
-    check_choice("controller", controller, sorted(DESCENT_CONTROLLERS))
-    check_choice("plant", plant, PLANT_VARIANTS)
+    if closed_loop.phase != "descent":
+        raise ValueError(f"analysis_loop takes a descent loop; this one is a "
+                         f"{closed_loop.phase!r} loop (sgo_drake.analysis.landing_linear "
+                         "analyses the landing and the mission)")
     if break_signal is not None and break_signal not in BREAK_SIGNALS:
         raise ValueError(f"break_signal = {break_signal!r} is invalid: allowed values are "
                          f"None, {', '.join(BREAK_SIGNALS)}")
     if applied_torque not in APPLIED_TORQUE_SIDES:
         raise ValueError(f"applied_torque = {applied_torque!r} is invalid: allowed values "
                          f"are {', '.join(APPLIED_TORQUE_SIDES)}")
-    drives = dict(drives or {})
     allowed = INJECTIONS + ((break_signal,) if break_signal else ())
-    for name in list(inputs) + list(drives):
+    for name in inputs:
         if name not in allowed:
             raise ValueError(f"input {name!r} is invalid: allowed inputs are "
                              f"{', '.join(allowed)}")
-    if len(set(inputs)) != len(inputs) or set(inputs) & set(drives):
-        raise ValueError(f"inputs {list(inputs)} and drives {list(drives)} overlap")
-    if break_signal == "omega" and "n_omega" in list(inputs) + list(drives):
+    if len(set(inputs)) != len(inputs):
+        raise ValueError(f"inputs {list(inputs)} name an injection twice")
+    if break_signal == "omega" and "n_omega" in inputs:
         raise ValueError("n_omega has no meaning with the loop broken at omega")
-    if break_signal and break_signal not in list(inputs) + list(drives):
-        raise ValueError(f"the loop is broken at {break_signal!r}: export it (inputs=) or "
-                         "drive it (drives=)")
-
-    notes: list = []
-    true = _noise_free(params, notes)
-    nominal = params if nominal is None else nominal
+    if break_signal and break_signal not in inputs:
+        raise ValueError(f"the loop is broken at {break_signal!r}: export it (inputs=)")
+    notes = list(closed_loop.notes)
+    true = noise_free_params(closed_loop.params, notes)
+    nominal = closed_loop.nominal
     if smooth_laws:
         nominal = _smooth_nominal(nominal, notes)
-    a_r = scenario.a_r
-    operating_point(true, a_r)  # raises early if no PAM operating point exists
-    period = true.sensors.sample_period
-    builder = DiagramBuilder()
-    systems: dict = {}
-    ph = add_plant(builder, true, plant)
-
-    demux = None
-    if inputs:
-        demux = builder.AddNamedSystem("lin_input_demux", Demultiplexer(len(inputs), 1))
-        builder.ExportInput(demux.get_input_port(), "u")
-
-    def source(name):
-        if name in inputs:
-            return demux.get_output_port(list(inputs).index(name))
-        if name in drives:
-            drive = builder.AddNamedSystem(f"drive_{name}", drives[name])
-            return drive.get_output_port(0)
-        return None
-
-    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
-    drum_total = add_sum(builder, "lin_d_total", drum_d, source("d"))
-    load_total = add_sum(builder, "lin_d_load_total", load_d, source("d_load"))
-    builder.Connect(drum_total, ph.inputs["drum_disturbance"])
-    builder.Connect(load_total, ph.inputs["load_disturbance"])
-    if plant == "full":
-        u0 = operating_point(true, a_r).u0
-        pressure = builder.AddNamedSystem("pressure_u0", ConstantVectorSource([u0]))
-        builder.Connect(pressure.get_output_port(), ph.inputs["pressure_command"])
-
-    ref = builder.AddNamedSystem("reference", DescentReference(nominal.rig, a_r))
-    reference = {name: ref.GetOutputPort(name)
-                 for name in ("omega_ref", "omega_ref_dot", "force_ref")}
-
-    # measurements (noise-free; the speed injection or the break)
-    if break_signal == "omega":
-        omega_meas = source("omega")
-    else:
-        omega_meas = add_sum(builder, "lin_omega_meas", ph.outputs["omega"], source("n_omega"))
-    measured = dict(ph.outputs)
-    measured["omega"] = omega_meas
-    if true.sensors.acceleration_source == "filtered":
-        deriv = builder.AddNamedSystem("acceleration_filter",
-                                       FilteredDerivative(true.sensors.derivative_time_constant))
-        builder.Connect(omega_meas, deriv.GetInputPort("signal"))
-        measured["omega_dot"] = deriv.GetOutputPort("derivative")
-        systems["acceleration_filter"] = deriv
-
-    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
-                          reference=reference, sample_period=period)
-    cports = DESCENT_CONTROLLERS[controller](ci)
-    systems.update(cports.systems)
-    hold = 0.0 if cports.holds_output else period
-    tau_controller = add_torque_path(builder, true, cports.tau_command, hold, systems)
-    if break_signal == "tau":
-        tau_plant = source("tau")
-    else:
-        tau_plant = add_sum(builder, "lin_tau_applied", tau_controller, source("tau_in"))
-    builder.Connect(tau_plant, ph.inputs["tau"])
-    tau_measured = tau_plant if applied_torque == "plant" else tau_controller
-    for port in cports.tau_applied_inputs:
-        builder.Connect(tau_measured, port)
-
-    ports = dict(ph.outputs)
-    ports.update(add_error_signals(builder, ph.outputs, reference, true.rig.R))
-    ports.update({"omega_ref": reference["omega_ref"], "F_ref": reference["force_ref"],
-                  "tau": tau_plant, "tau_command": cports.tau_command, "d": drum_total,
-                  "d_load": load_total})
-    if break_signal == "tau":
-        ports["tau_return"] = tau_controller
-    if break_signal == "omega":
-        ports["omega_return"] = ph.outputs["omega"]
-    if omega_meas is not ph.outputs["omega"]:
-        ports["omega_meas"] = omega_meas
-    if measured["omega_dot"] is not ph.outputs["omega_dot"]:
-        ports["omega_dot_meas"] = measured["omega_dot"]
-    for name, port in cports.logged.items():
-        ports.setdefault(name, port)
-    for name in outputs:
-        if name not in ports:
-            raise ValueError(f"output {name!r} is invalid: allowed outputs are "
-                             f"{', '.join(sorted(ports))}")
-    if outputs:
-        export_signals(builder, ports, outputs, ph.outputs["omega"], "lin_output_mux")
-
-    signals = SignalSet()
-    for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g", "u",
-                 "omega_ref", "F_ref", "tau", "tau_command", "d", "d_load", "omega_meas",
-                 "omega_dot_meas", *cports.logged):
-        if name in ports and name not in signals.ports:
-            signals.add(name, ports[name])
-    logger = add_signal_logger(builder, signals, log_period)
-    if extend is not None:
-        extend(builder, ports, systems)
-
-    diagram = builder.Build()
-    diagram.set_name(f"analysis_{scenario.target}_{controller}_{plant}"
-                     + (f"_broken_at_{break_signal}" if break_signal else ""))
-    if getattr(scenario, "start", "equilibrium") == "hang":  # as build_descent
-        initial = hang_at_1g(true, scenario.h, operating_point(true, a_r).u0)
-    else:
-        initial = descent_equilibrium(true, a_r, scenario.h)
-    return AnalysisLoop(diagram=diagram, params=true, scenario=scenario, controller=controller,
-                        plant=ph, logger=logger, signal_names=signals.names,
-                        initial_state=initial, systems=systems, nominal=nominal,
-                        break_signal=break_signal, applied_torque=applied_torque,
-                        input_names=list(inputs), output_names=list(outputs) + ["guard"],
-                        ports=ports, controller_ports=cports, notes=notes)
+    loop = closed_loop.rebuild(params=true, nominal=nominal, meshcat=None,
+                               taps=Taps(inputs, outputs, break_signal, applied_torque))
+    loop.notes = notes
+    return loop
 
 
 # --------------------------------------------------------------------------------------
@@ -902,47 +747,7 @@ def linearize(system, context, input_port=None, output_port=None, *,
     return LinearModel(A, B, C, D, names, input_names, output_names, 0.0, notes, op)
 
 
-def _transfer_state(src_diagram, src_ctx, dst_diagram, dst_ctx) -> None:
-    """Copy continuous state and time from ``src_ctx`` to ``dst_ctx`` by subsystem path."""
-    src = {path: sub for path, _, sub in _leaf_contexts(src_diagram, src_ctx)}
-    for path, leaf, sub in _leaf_contexts(dst_diagram, dst_ctx):
-        k = sub.num_continuous_states()
-        if k == 0:
-            continue
-        if path not in src or src[path].num_continuous_states() != k:
-            raise LinearizationError(
-                f"cannot map the operating point: the closed loop has no subsystem {path!r} "
-                f"with {k} continuous state(s); build the loop with build_descent or "
-                "build_analysis_loop")
-        sub.SetContinuousState(src[path].get_continuous_state_vector().CopyToVector())
-    dst_ctx.SetTime(src_ctx.get_time())
-
-
-def nominal_of(closed_loop) -> SgoParams:
-    """The controllers' nominal model of ``closed_loop``.
-
-    An :class:`AnalysisLoop` records it; ``build_descent``'s ClosedLoop does not, so it is
-    recovered from the controller systems' parameters (``rig``, gains).
-    """
-    nominal = getattr(closed_loop, "nominal", None)
-    if nominal is not None:
-        return nominal
-    p = closed_loop.params
-    changes = {}
-    ctrl = closed_loop.systems.get("controller")
-    obs = closed_loop.systems.get("observer")
-    for system in (ctrl, obs):
-        if system is None:
-            continue
-        for attr, key in (("rig", "rig"), ("controller", "descent"), ("descent", "descent"),
-                          ("observer", "observer"), ("ffpid", "ffpid"), ("limits", "limits")):
-            value = getattr(system, attr, None)
-            if value is not None and isinstance(value, type(getattr(p, key))):
-                changes[key] = value
-    return dataclasses.replace(p, **changes) if changes else p
-
-
-def _plant_value(closed_loop, context, signal):
+def plant_value(closed_loop, context, signal):
     """The closed-loop value of the break signal at ``context`` (applied torque or speed)."""
     drum = closed_loop.plant.motor_drum
     sub = closed_loop.diagram.GetSubsystemContext(drum, context)
@@ -951,14 +756,14 @@ def _plant_value(closed_loop, context, signal):
     return float(drum.GetOutputPort("omega").Eval(sub)[0])
 
 
-def _smoothing_notes(loop: AnalysisLoop, ctx) -> list:
+def _smoothing_notes(loop, ctx) -> list:
     notes = []
     p = loop.nominal
     if loop.controller == "pdtrc":
         from sgo_drake.systems.pdt_descent_controller import boundary_layer_gain
 
-        w = loop.eval("omega_error", ctx) if loop.break_signal != "omega" else (
-            loop.eval("omega_meas", ctx) - loop.eval("omega_ref", ctx))
+        w = loop.signal("omega_error", ctx) if loop.taps.break_signal != "omega" else (
+            loop.signal("omega_meas", ctx) - loop.signal("omega_ref", ctx))
         eta = p.descent.eta_bl
         if abs(w) < eta:
             notes.append(f"PdTRC inside its boundary layer (|w| = {abs(w):.3g} < eta_bl = "
@@ -975,10 +780,10 @@ def _smoothing_notes(loop: AnalysisLoop, ctx) -> list:
                      f"{p.observer.gain_form!r}, differentiable at e = 0 (literal slope G/eps_o)")
     if loop.controller == "ffpid":
         notes.append("FF-PID: linear law; its back-calculation anti-windup path is closed "
-                     f"through tau_applied ({loop.applied_torque} side)")
+                     f"through tau_applied ({loop.taps.applied_torque} side)")
     if loop.params.sensors.saturate_torque:
         lim = loop.params.limits
-        tau_c = loop.eval("tau_command", ctx)
+        tau_c = loop.signal("tau_command", ctx)
         if not lim.tau_min < tau_c < lim.tau_max:
             notes.append(f"WARNING: the torque saturation is active (tau_command = {tau_c:.4g} "
                          f"N m outside ({lim.tau_min:g}, {lim.tau_max:g})): the loop is open "
@@ -995,7 +800,7 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
     """Linear model of a descent closed loop between injection points and signals.
 
     Args:
-        closed_loop: a ``ClosedLoop`` (``build_descent``) or :class:`AnalysisLoop`.
+        closed_loop: a ``ClosedLoop`` of ``build_descent`` (or its :func:`analysis_loop`).
         context: the operating point, a context of ``closed_loop.diagram`` (e.g. from
             :func:`snapshot`); or give ``t`` instead.
         inputs: names in ``INJECTIONS`` (and the break signal if ``break_signal``).
@@ -1022,7 +827,7 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
         check_linearizable(closed_loop.diagram, context,
                            ignore=("OutputFeedbackMpcController", "RandomSource"))
         return ofmpc_linear_model(closed_loop.params, closed_loop.scenario,
-                                  closed_loop.plant.variant, nominal=nominal_of(closed_loop),
+                                  closed_loop.plant.variant, nominal=closed_loop.nominal,
                                   inputs=inputs, outputs=outputs, break_signal=break_signal,
                                   applied_torque=applied_torque, closed_loop=closed_loop,
                                   context=context)
@@ -1030,24 +835,21 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
     inputs, outputs = list(inputs), list(outputs)
     if break_signal is not None and break_signal not in inputs:
         inputs = inputs + [break_signal]
-    loop = build_analysis_loop(closed_loop.params, closed_loop.scenario, controller,
-                               closed_loop.plant.variant, nominal=nominal_of(closed_loop),
-                               inputs=inputs, outputs=outputs, break_signal=break_signal,
-                               applied_torque=applied_torque)
+    loop = analysis_loop(closed_loop, inputs, outputs, break_signal, applied_torque)
     ctx = loop.diagram.CreateDefaultContext()
-    _transfer_state(closed_loop.diagram, context, loop.diagram, ctx)
+    closed_loop.transfer_state(context, loop, ctx)
     u0 = np.zeros(len(inputs))
     if break_signal is not None:
-        u0[inputs.index(break_signal)] = _plant_value(closed_loop, context, break_signal)
-    loop.fix_inputs(ctx, u0)
+        u0[inputs.index(break_signal)] = plant_value(closed_loop, context, break_signal)
+    loop.taps.fix(loop.diagram, ctx, u0)
     check_linearizable(loop.diagram, ctx)
     allow = allow_non_equilibrium or snap_t is not None
     model = linearize(loop.diagram, ctx, "u" if inputs else None, "y" if outputs else None,
                       allow_non_equilibrium=allow, equilibrium_tolerance=equilibrium_tolerance,
-                      input_names=inputs, output_names=loop.output_names, check_output=False)
+                      input_names=inputs, output_names=loop.taps.output_names,
+                      check_output=False)
     model = model.select(outputs=list(range(len(outputs)))) if outputs else model
-    inherited = [n for n in getattr(closed_loop, "notes", []) if n not in loop.notes]
-    model.notes = (model.notes + inherited + loop.notes + _smoothing_notes(loop, ctx)
+    model.notes = (model.notes + loop.notes + _smoothing_notes(loop, ctx)
                    + ([f"snapshot of the trajectory at t = {snap_t:g} s"]
                       if snap_t is not None else [])
                    + ([f"loop broken at {break_signal!r}; tau_applied measured on the "
@@ -1098,7 +900,7 @@ def linearize_plant(params: SgoParams, scenario, plant: str = "reduced",
     ``state``: a :class:`~sgo_drake.diagrams.plant.PlantState` or a dict subsystem path ->
     state vector (default: the descent start ``descent_equilibrium``); ``tau`` the torque
     (default: that state's); ``pressure`` the held PAM pressure on the full plant (bar,
-    default ``u0``). Outputs as in :func:`build_analysis_loop` (errors against the
+    default ``u0``). Outputs as in :func:`analysis_loop` (errors against the
     descent reference at time ``t``). A first-order Taylor model (the descent is not an
     equilibrium).
     """
@@ -1189,7 +991,7 @@ def _ofmpc_parts(params, scenario, plant, nominal, inputs, outputs, break_signal
     if closed_loop is not None and context is not None:
         t0 = float(context.get_time())
         state = continuous_states_by_path(closed_loop.diagram, context)
-        tau0 = _plant_value(closed_loop, context, "tau")
+        tau0 = plant_value(closed_loop, context, "tau")
         snap = snapshot_time(context)
         if snap is not None:
             notes.append(f"plant linearised at the snapshot of the trajectory at t = {snap:g} s")

@@ -10,7 +10,7 @@ from sgo_drake.params import SgoParams
 FORCE_SETTLING_TOLERANCE = 1.0
 
 
-def _max_abs(values: np.ndarray) -> float:
+def max_abs(values: np.ndarray) -> float:
     return float(np.max(np.abs(values))) if values.size else float("nan")
 
 
@@ -97,11 +97,11 @@ def descent_metrics(result, params: SgoParams,
     after_Tp = result.after(T_p)
     m = {}
     if "observer_error" in result:
-        m["observer_error_max_after_To"] = _max_abs(result["observer_error"][result.after(T_o)])
-    m["force_error_max"] = _max_abs(result["force_error"])
-    m["force_error_max_after_Tp"] = _max_abs(result["force_error"][after_Tp])
-    m["velocity_error_max_after_Tp"] = _max_abs(result["velocity_error"][after_Tp])
-    m["omega_error_max_after_Tp"] = _max_abs(result["omega_error"][after_Tp])
+        m["observer_error_max_after_To"] = max_abs(result["observer_error"][result.after(T_o)])
+    m["force_error_max"] = max_abs(result["force_error"])
+    m["force_error_max_after_Tp"] = max_abs(result["force_error"][after_Tp])
+    m["velocity_error_max_after_Tp"] = max_abs(result["velocity_error"][after_Tp])
+    m["omega_error_max_after_Tp"] = max_abs(result["omega_error"][after_Tp])
     m["settling_time_force"] = settling_time(t, result["force_error"], force_tolerance)
     m["settling_time_force_tolerance"] = force_tolerance
     m["torque_saturated_s"] = time_at_limits(result, "tau_command", params.limits.tau_min,

@@ -1,7 +1,7 @@
 """Sine sweeps of the nonlinear closed loop, to check the linear frequency responses.
 
 :func:`sine_sweep` drives the descent loop of
-:func:`~sgo_drake.analysis.linear.build_analysis_loop` (the nonlinear Drake diagram: laws,
+:func:`~sgo_drake.analysis.linear.analysis_loop` (the nonlinear Drake diagram: laws,
 observer, saturation, sampled controllers) at one injection point with
 ``amplitude * sin(w t)`` (Drake's ``Sine``), simulates it at each frequency and fits the
 steady-state response of one signal by least squares over an integer number of periods
@@ -30,10 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import Sine
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, Sine
 
-from sgo_drake.analysis.linear import INJECTIONS, build_analysis_loop
+from sgo_drake.analysis.linear import INJECTIONS, analysis_loop
 from sgo_drake.params import check_choice, DisturbanceParams
 
 
@@ -127,7 +127,8 @@ def sine_sweep(params, scenario, controller: str = "pdtrc", plant: str = "reduce
         frequencies: drive frequencies [rad/s].
         drive: injection point (``d`` N m, ``d_load`` N, ``tau_in`` N m, ``n_omega`` rad/s).
         output: a signal of the loop (``force_error``, ``velocity_error``,
-            ``omega_error``, ``tau``, ``d_hat``, ...; see ``build_analysis_loop``).
+            ``omega_error``, ``tau``, ``d_hat``, ...; the probes of ``build_descent``'s
+            taps).
         amplitude: drive amplitude (small: inside PdTRC's boundary layer and with the
             observer error |e| << eps_o, so that the loop is linear).
         settle_time: transient time before the fit window [s].
@@ -142,27 +143,29 @@ def sine_sweep(params, scenario, controller: str = "pdtrc", plant: str = "reduce
         raise ValueError(f"amplitude = {amplitude!r} is invalid: allowed range is (0, inf)")
     scenario = dataclasses.replace(scenario, disturbance=DisturbanceParams(kind="none"))
     freqs = np.asarray(frequencies, float)
+    from sgo_drake.diagrams.descent import build_descent
+
+    base = build_descent(params, scenario, controller, plant, nominal=nominal, log_period=1.0)
     responses, info = [], []
     for w in freqs:
         period = 2.0 * math.pi / w
         t0 = max_step * round(settle_time / max_step)
         t1 = t0 + periods * period
-        holder = {}
-
-        def extend(builder, ports, systems, w=w, t0=t0, t1=t1):
-            if output not in ports:
-                raise ValueError(f"output {output!r} is invalid: allowed outputs are "
-                                 f"{', '.join(sorted(ports))}")
-            proj = builder.AddNamedSystem("fourier_projector", FourierProjector(w, t0, t1))
-            builder.Connect(ports[output], proj.get_input_port(0))
-            holder["projector"] = proj
-
-        loop = build_analysis_loop(params, scenario, controller, plant, nominal=nominal,
-                                   drives={drive: Sine(amplitude, float(w), 0.0, 1)},
-                                   applied_torque=applied_torque, log_period=1.0,
-                                   extend=extend)
-        context = loop.create_context()
-        simulator = Simulator(loop.diagram, context)
+        # the loop with its tap exported, inside an outer diagram: drive -> u, y -> fit
+        loop = analysis_loop(base, inputs=[drive], outputs=[output],
+                             applied_torque=applied_torque)
+        outer = DiagramBuilder()
+        inner = outer.AddSystem(loop.diagram)
+        sine = outer.AddNamedSystem("drive", Sine(amplitude, float(w), 0.0, 1))
+        outer.Connect(sine.get_output_port(0), inner.GetInputPort("u"))
+        y = outer.AddNamedSystem("y_elements", Demultiplexer(2, 1))  # output, guard
+        outer.Connect(inner.GetOutputPort("y"), y.get_input_port())
+        proj = outer.AddNamedSystem("fourier_projector", FourierProjector(w, t0, t1))
+        outer.Connect(y.get_output_port(0), proj.get_input_port(0))
+        diagram = outer.Build()
+        context = diagram.CreateDefaultContext()
+        loop.initialize(context, fix_inputs=False)  # u is the drive's
+        simulator = Simulator(diagram, context)
         ApplySimulatorConfig(SimulatorConfig(integration_scheme=integration_scheme,
                                              max_step_size=max_step, use_error_control=False),
                              simulator)
@@ -170,8 +173,7 @@ def sine_sweep(params, scenario, controller: str = "pdtrc", plant: str = "reduce
         simulator.Initialize()
         simulator.AdvanceTo(t1)
         wall = time.perf_counter() - start
-        proj = holder["projector"]
-        coef = proj.fit(loop.diagram.GetSubsystemContext(proj, simulator.get_context()))
+        coef = proj.fit(diagram.GetSubsystemContext(proj, simulator.get_context()))
         if not np.all(np.isfinite(coef)):
             raise RuntimeError(f"sine_sweep: the run at w = {w:g} rad/s diverged")
         responses.append(complex(coef[0], coef[1]) / amplitude)

@@ -21,9 +21,9 @@ The controller is looked up by name in ``LANDING_CONTROLLERS``
   feedforward ``r F_p`` for the motor (``LandingPidController``), parameters
   ``params.landing_ffpid`` (``LandingFfPidParams()`` until then).
 
-Torque saturation and the zero-order hold (``sensors.sample_period > 0``) are the descent
-builder's (:func:`~sgo_drake.diagrams.descent.add_torque_path`); the pressure is clipped
-by each PAM law and held like the torque.
+Torque saturation and the zero-order hold (``sensors.sample_period > 0``) are the shared
+wiring's (:func:`~sgo_drake.diagrams.wiring.add_torque_path`); the pressure is clipped
+by each PAM law and held like the torque (:func:`~sgo_drake.diagrams.wiring.add_hold`).
 
 The same adders serve :func:`sgo_drake.diagrams.mission.build_mission`, which routes
 them through a ``PhaseSupervisor``.
@@ -37,13 +37,16 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.diagrams.descent import (ClosedLoop, add_disturbances, add_sensors,
-                                        add_torque_path, check_builder_args)
-from sgo_drake.diagrams.plant import PlantHandles, PlantState, add_plant
+from sgo_drake.diagrams.loop import ClosedLoop
+from sgo_drake.diagrams.plant import PlantState, add_plant
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
+from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
+                                       add_rig_inputs, add_torque_path, check_builder_args,
+                                       check_full_plant, log_measured_signals,
+                                       log_plant_signals)
 from sgo_drake.params import check_choice, LandingFfPidParams, LandingOfMpcParams
 from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
 from sgo_drake.systems.impedance_motor_controller import ImpedanceMotorController
@@ -56,9 +59,6 @@ from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_
 
 #: PAM laws of the ``pdtrc`` landing controller.
 PAM_LAWS = ("pdt", "force_tracking", "constant")
-
-#: What the builders accept as ``taps`` (besides None).
-TAPS_TYPES = (Taps, type(NO_TAPS))
 
 #: Initial states of a landing run (``build_landing(start=...)``).
 LANDING_STARTS = ("touchdown", "rest")
@@ -285,23 +285,6 @@ def add_landing_ofmpc(ci: LandingControllerInputs) -> LandingControllerPorts:
 # Shared wiring.
 
 
-def add_hold(builder, port, period: float, initial: float, name: str, systems: dict,
-             initializers: list):
-    """``port`` through a ZeroOrderHold of ``period`` starting at ``initial``; ``port`` if
-    period = 0."""
-    if period <= 0:
-        return port
-    zoh = builder.AddNamedSystem(name, ZeroOrderHold(period, 1))
-    builder.Connect(port, zoh.get_input_port())
-    systems[name] = zoh
-
-    def init(root_context, zoh=zoh, value=float(initial)):
-        zoh.SetVectorState(zoh.GetMyMutableContextFromRoot(root_context), [value])
-
-    initializers.append(init)
-    return zoh.get_output_port()
-
-
 def landing_rest_state(params: SgoParams, a_r: float) -> PlantState:
     """The landing loop's rest point: the load at the static sag ``x2_star = -M a_r / k_l``
     (the support carries ``M a_r``), ``x1 = x2`` (PAM at ``x_p0``, carrying ``F_s`` at
@@ -313,32 +296,6 @@ def landing_rest_state(params: SgoParams, a_r: float) -> PlantState:
     x2_star = static_sag(rig, params.support, a_r)
     return PlantState(x1=x2_star, omega=0.0, x2=x2_star, x2_dot=0.0, u=op.u0,
                       tau=rig.r * op.F_s + rig.drum_weight_torque)
-
-
-def add_rig_inputs(builder, params: SgoParams, scenario: Scenario, ph: PlantHandles,
-                   period: float, systems: dict, taps):
-    """The scenario's disturbances into the rig and the measured signals, through the tap
-    points ``d``, ``d_load`` and ``force`` (``taps`` is attached here, before its first
-    point). Returns (drum disturbance, load disturbance, measured ports by name)."""
-    expect_instance("add_rig_inputs", "params", params, SgoParams)
-    expect_instance("add_rig_inputs", "scenario", scenario, Scenario)
-    taps.attach(builder)
-    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
-    drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
-    builder.Connect(drum_d, ph.inputs["drum_disturbance"])
-    builder.Connect(load_d, ph.inputs["load_disturbance"])
-    measured = add_sensors(builder, params, ph, period, systems)
-    measured["F_p"] = taps.route("force", measured["F_p"], "n_force")
-    return drum_d, load_d, measured
-
-
-def add_landing_probes(taps, ph: PlantHandles, signals: SignalSet, force_ref) -> None:
-    """Offer the logged signals, ``force_error`` and ``slack`` to ``taps``; export ``y``."""
-    for name, port in signals.ports.items():
-        taps.probe(name, port)
-    taps.difference("force_error", ph.outputs["F_p"], force_ref)
-    taps.difference("slack", ph.outputs["x1"], ph.outputs["x2"])
-    taps.finish(ph.outputs["x2_dot"])
 
 
 def touchdown_speed(a_r: float, h: float) -> float:
@@ -356,29 +313,6 @@ def touchdown_state(params: SgoParams, a_r: float, h: float) -> PlantState:
     v = touchdown_speed(a_r, h)
     tau = rig.r * op.F_s + rig.c_r / rig.R * (-v) + rig.drum_weight_torque
     return PlantState(x1=0.0, omega=-v / rig.R, x2=0.0, x2_dot=-v, u=op.u0, tau=tau)
-
-
-def log_plant_signals(signals: SignalSet, ph: PlantHandles) -> None:
-    """The rig's signals every landing and mission run logs."""
-    for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g", "u"):
-        signals.add(name, ph.outputs[name])
-    signals.add("x_p", ph.pam.GetOutputPort("length"))
-
-
-def log_measured_signals(signals: SignalSet, ph: PlantHandles, measured: dict) -> None:
-    if measured["omega"] is not ph.outputs["omega"]:
-        signals.add("omega_meas", measured["omega"])
-    if measured["omega_dot"] is not ph.outputs["omega_dot"]:
-        signals.add("omega_dot_meas", measured["omega_dot"])
-    if measured["F_p"] is not ph.outputs["F_p"]:
-        signals.add("F_meas", measured["F_p"])
-
-
-def check_full_plant(plant: str, what: str) -> None:
-    if plant != "full":
-        raise ValueError(f"plant = {plant!r} is invalid for the {what}: allowed value is "
-                         "'full' (the landing needs the PAM and the support; the reduced "
-                         "model has neither)")
 
 
 # --------------------------------------------------------------------------------------
@@ -427,6 +361,9 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
     the sampled observer's stability bound (``pdtrc``).
     """
+    build_args = dict(params=params, scenario=scenario, controller=controller, plant=plant,
+                      nominal=nominal, log_period=log_period, pam_law=pam_law, taps=taps,
+                      start=start, meshcat=meshcat)
     check_builder_args("build_landing", params, scenario, nominal, taps, TAPS_TYPES)
     check_choice("controller", controller, sorted(LANDING_CONTROLLERS))
     check_choice("pam_law", pam_law, PAM_LAWS)
@@ -463,11 +400,11 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     systems.update(ports.systems)
     initializers.extend(ports.initializers)
     hold = 0.0 if ports.holds_output else period
-    tau = add_torque_path(builder, params, ports.tau_command, hold, systems)
-    tau = taps.route("tau", tau, "tau_in")
+    tau_controller = add_torque_path(builder, params, ports.tau_command, hold, systems)
+    tau = taps.route("tau", tau_controller, "tau_in")
     builder.Connect(tau, ph.inputs["tau"])
     for port in ports.tau_applied_inputs:
-        builder.Connect(tau, port)
+        builder.Connect(taps.applied(tau, tau_controller), port)
     pressure = add_hold(builder, ports.pressure_command, hold, op.u0, "pressure_hold",
                         systems, initializers)
     pressure = taps.route("pressure", pressure, "u_in")
@@ -496,11 +433,12 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     add_landing_probes(taps, ph, signals, force_ref.get_output_port())
 
     diagram = builder.Build()
-    initializers.extend(taps.initializers(diagram))
     diagram.set_name(f"landing_{scenario.target}_{controller}_{plant}"
                      + ("" if taps is NO_TAPS else "_taps"))
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
                       controller=controller, plant=ph, logger=logger,
                       signal_names=signals.names, initial_state=initial,
                       systems=systems, phase="landing", initializers=initializers,
-                      taps=None if taps is NO_TAPS else taps)
+                      taps=None if taps is NO_TAPS else taps, nominal=nominal,
+                      input_values=taps.initializers(diagram), builder=build_landing,
+                      build_args=build_args)

@@ -37,16 +37,16 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
                                             add_pdtrc_with_observer)
-from sgo_drake.diagrams.descent import (ClosedLoop, add_torque_path, check_builder_args,
-                                        check_not_resting)
-from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS, TAPS_TYPES,
-                                        LandingControllerInputs, add_hold,
-                                        add_landing_probes, add_load_cell_observer,
-                                        add_rig_inputs, check_full_plant,
-                                        log_measured_signals, log_plant_signals)
+from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
+                                        LandingControllerInputs, add_load_cell_observer)
+from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
+from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
+                                       add_rig_inputs, add_torque_path, check_builder_args,
+                                       check_full_plant, check_not_resting,
+                                       log_measured_signals, log_plant_signals)
 from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.phase_supervisor import DESCENT, LANDING, PhaseSupervisor
@@ -102,6 +102,10 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
     the sampled observer's stability bound (``pdtrc``).
     """
+    build_args = dict(params=params, scenario=scenario, controller=controller, plant=plant,
+                      nominal=nominal, log_period=log_period, pam_law=pam_law,
+                      share_observer=share_observer, fixed_phase=fixed_phase, taps=taps,
+                      meshcat=meshcat)
     check_builder_args("build_mission", params, scenario, nominal, taps, TAPS_TYPES)
     both = sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
     if controller not in both:
@@ -186,11 +190,11 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     builder.Connect(pressure_u0.get_output_port(), sup.GetInputPort("pressure_descent"))
     builder.Connect(u_landing, sup.GetInputPort("pressure_landing"))
     tau_command = sup.GetOutputPort("tau")
-    tau = add_torque_path(builder, params, tau_command, 0.0, systems)  # saturation only
-    tau = taps.route("tau", tau, "tau_in")
+    tau_controller = add_torque_path(builder, params, tau_command, 0.0, systems)  # saturation
+    tau = taps.route("tau", tau_controller, "tau_in")
     builder.Connect(tau, ph.inputs["tau"])
     for port in tau_applied_inputs:
-        builder.Connect(tau, port)
+        builder.Connect(taps.applied(tau, tau_controller), port)
     pressure = taps.route("pressure", sup.GetOutputPort("pressure_command"), "u_in")
     builder.Connect(pressure, ph.inputs["pressure_command"])
     for port in landing.pressure_applied_inputs:
@@ -225,19 +229,21 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     add_landing_probes(taps, ph, signals, reference["force_ref"])
 
     diagram = builder.Build()
-    initializers.extend(taps.initializers(diagram))
     diagram.set_name(f"mission_{scenario.target}_{controller}_{plant}"
                      + ("" if fixed_phase is None else f"_{fixed_phase}_fixed")
                      + ("" if taps is NO_TAPS else "_taps"))
+    input_values = taps.initializers(diagram)
     if fixed_phase is not None:
         phase_port = diagram.GetInputPort("phase_command")
-        initializers.append(lambda root, value=float(FIXED_PHASES[fixed_phase]):
+        input_values.append(lambda root, value=float(FIXED_PHASES[fixed_phase]):
                             phase_port.FixValue(root, [value]))
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
                       controller=controller, plant=ph, logger=logger,
                       signal_names=signals.names, initial_state=initial,
                       systems=systems, phase="mission", initializers=initializers,
-                      taps=None if taps is NO_TAPS else taps)
+                      taps=None if taps is NO_TAPS else taps, nominal=nominal,
+                      input_values=input_values, builder=build_mission,
+                      build_args=build_args)
 
 
 def touchdown_time(closed_loop, root_context):

@@ -21,6 +21,9 @@ from __future__ import annotations
 
 from pydrake.systems.primitives import Adder, Demultiplexer, Gain, Multiplexer
 
+#: Which side of the cut torque the controllers' ``tau_applied`` inputs measure.
+APPLIED_TORQUE_SIDES = ("plant", "controller")
+
 
 def add_sum(builder, name: str, a, b, gain_b: float = 1.0):
     """Port ``a + gain_b * b`` (an Adder named ``name``; ``a`` itself if ``b`` is None)."""
@@ -69,12 +72,19 @@ class Taps:
             of input ``u``, in order.
         outputs: probe names exported as the elements of output ``y``, in order.
         break_signal: a tap point to cut, or None (the loop stays closed).
+        applied_torque: ``"plant"`` (default) or ``"controller"``: the side of the torque
+            tap point the ``tau_applied`` inputs (observer, anti-windup) measure.
     """
 
-    def __init__(self, inputs=(), outputs=(), break_signal: str | None = None):
+    def __init__(self, inputs=(), outputs=(), break_signal: str | None = None,
+                 applied_torque: str = "plant"):
+        if applied_torque not in APPLIED_TORQUE_SIDES:
+            raise ValueError(f"applied_torque = {applied_torque!r} is invalid: allowed values "
+                             f"are {', '.join(APPLIED_TORQUE_SIDES)}")
         self.inputs = list(inputs)
         self.outputs = list(outputs)
         self.break_signal = break_signal
+        self.applied_torque = applied_torque
         if len(set(self.inputs)) != len(self.inputs):
             raise ValueError(f"taps inputs {self.inputs} name an injection twice")
         if break_signal is not None and break_signal not in self.inputs:
@@ -120,6 +130,11 @@ class Taps:
     def probe(self, name: str, port) -> None:
         """Offer signal ``name`` as an output (the first port offered under a name wins)."""
         self.ports.setdefault(name, port)
+
+    def applied(self, plant_side, controller_side):
+        """The torque the controllers' ``tau_applied`` inputs measure: the rig's side of
+        the tap point ``tau`` (default) or the controller's (``applied_torque``)."""
+        return plant_side if self.applied_torque == "plant" else controller_side
 
     def difference(self, name: str, a, b, gain_b: float = 1.0) -> None:
         """Probe ``name = a - gain_b b`` (an Adder only analysis diagrams get), unless a
@@ -180,6 +195,9 @@ class _NoTaps:
 
     def probe(self, name: str, port) -> None:
         pass
+
+    def applied(self, plant_side, controller_side):
+        return plant_side
 
     def difference(self, name: str, a, b, gain_b: float = 1.0) -> None:
         pass

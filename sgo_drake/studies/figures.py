@@ -29,7 +29,7 @@ import numpy as np
 
 from sgo_drake.plotting import (claim_band, controller_label, controller_style,
                                 event_line, landing_events, landing_window, subplots)
-from sgo_drake.studies.report import BOOLEAN_METRICS, SPEC_BOUNDS, _number, _sorted_unique
+from sgo_drake.studies.report import BOOLEAN_METRICS, SPEC_BOUNDS, cell_number, unique_runs_in_order
 
 #: Legend label (prefix) of the markers of failed, diverged and timed-out runs.
 FAILED_LABEL = "failed/diverged/timeout"
@@ -106,13 +106,13 @@ def _check_parameter(spec, argument: str, name) -> str:
 
 
 def _split(rows: list):
-    rows = _sorted_unique(rows)
+    rows = unique_runs_in_order(rows)
     return ([r for r in rows if r["status"] == "ok"],
             [r for r in rows if r["status"] != "ok"])
 
 
 def _column(rows: list, name: str) -> np.ndarray:
-    return np.array([_number(r[name]) for r in rows], float)
+    return np.array([cell_number(r[name]) for r in rows], float)
 
 
 def _controllers(spec, rows: list) -> list:
@@ -309,7 +309,7 @@ def pass_fail_map_figure(spec, rows: list, x: str | None = None, y: str | None =
 def _run_values(spec, row: dict) -> dict:
     if spec.optimize is None:
         return spec.values(int(row["run"]))
-    return {n: _number(row[n]) for n in spec.varied}  # the optimiser's runs: their row
+    return {n: cell_number(row[n]) for n in spec.varied}  # the optimiser's runs: their row
 
 
 def _value_short(v) -> str:
@@ -324,7 +324,7 @@ def worst_runs_figure(spec, rows: list, k: int = 3, metric: str | None = None):
     (``controller_model``, as :func:`sgo_drake.studies.runner.execute_run` builds it)."""
     from sgo_drake.analysis.landing_metrics import find_touchdown
     from sgo_drake.scenarios import resolve_run, run
-    from sgo_drake.studies.runner import _nominal_overrides
+    from sgo_drake.studies.runner import nominal_overrides
 
     metric = _check_metric(spec, metric)
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
@@ -341,9 +341,9 @@ def worst_runs_figure(spec, rows: list, k: int = 3, metric: str | None = None):
     for j, (value, index, row) in enumerate(worst):
         values = _run_values(spec, row)
         config = spec.resolve(index) if spec.optimize is None else spec.resolve_with(values)
-        nominal_overrides = _nominal_overrides(spec, values)
-        nominal = None if nominal_overrides is None else resolve_run(
-            spec.scenario, controller=spec.controller, overrides=nominal_overrides,
+        nominal_set = nominal_overrides(spec, values)
+        nominal = None if nominal_set is None else resolve_run(
+            spec.scenario, controller=spec.controller, overrides=nominal_set,
             command="study").params
         result, _ = run(config, budget=spec.budget(), progress=False, nominal=nominal)
         signal = result["F_p"] - result["F_s"] if landing else result["force_error"]
@@ -387,7 +387,7 @@ def pareto_figure(spec, rows: list, front: dict):
     """Every ok run in the two ``pareto`` metrics, the front marked and joined."""
     a, b = front["metrics"]
     fig, ax = subplots(figsize=(6.5, 4.5))
-    ok = [(_number(r[a]), _number(r[b])) for r in rows if r["status"] == "ok"]
+    ok = [(cell_number(r[a]), cell_number(r[b])) for r in rows if r["status"] == "ok"]
     ok = np.array([p for p in ok if all(math.isfinite(v) for v in p)]).reshape(-1, 2)
     ax.scatter(ok[:, 0], ok[:, 1], s=8, color="0.6", label=f"ok runs ({len(ok)})")
     xy = np.array([[p[a], p[b]] for p in front["front"]], float).reshape(-1, 2)

@@ -26,7 +26,7 @@ SPEC_BOUNDS = {
 BOOLEAN_METRICS = ("meets_specs_after_Td", "stroke_exceeded", "pam_left_valid_range")
 
 
-def _number(text: str) -> float:
+def cell_number(text: str) -> float:
     if text in ("", None):
         return math.nan
     if text in ("true", "false"):
@@ -37,7 +37,7 @@ def _number(text: str) -> float:
         return math.nan
 
 
-def _sorted_unique(rows: list) -> list:
+def unique_runs_in_order(rows: list) -> list:
     seen, out = set(), []
     for r in sorted(rows, key=lambda r: int(r["run"])):
         if r["run"] not in seen:
@@ -47,7 +47,7 @@ def _sorted_unique(rows: list) -> list:
 
 
 def summarize(spec, rows: list) -> dict:
-    rows = _sorted_unique(rows)
+    rows = unique_runs_in_order(rows)
     counts = {s: sum(r["status"] == s for r in rows) for s in
               ("ok", "failed", "diverged", "timeout")}
     specs = spec.resolve().params.specs
@@ -72,7 +72,7 @@ def _metric_statistics(spec, ok: list, specs) -> dict:
 
     metrics = {}
     for m in spec.metrics:
-        values = np.array([_number(r[m]) for r in ok], float)
+        values = np.array([cell_number(r[m]) for r in ok], float)
         finite = values[np.isfinite(values)]
         entry = {"count": int(finite.size)}
         if finite.size:
@@ -106,7 +106,7 @@ def pareto_front(spec, rows: list) -> dict:
     for r in rows:
         if r["status"] != "ok":
             continue
-        x, y = _number(r[a]), _number(r[b])
+        x, y = cell_number(r[a]), cell_number(r[b])
         if math.isfinite(x) and math.isfinite(y):
             points.append((x, y, r))
     front = [p for p in points
@@ -115,7 +115,7 @@ def pareto_front(spec, rows: list) -> dict:
     front.sort(key=lambda p: (p[0], p[1], int(p[2]["run"])))
     return {"metrics": [a, b], "points": len(points),
             "front": [{"run": int(r["run"]), a: json_value(x), b: json_value(y),
-                       "values": {n: json_value(_number(r[n])) for n in spec.varied}}
+                       "values": {n: json_value(cell_number(r[n])) for n in spec.varied}}
                       for x, y, r in front]}
 
 
@@ -202,8 +202,8 @@ def optimize_summary(spec, rows: list, info: dict) -> dict:
     if best is not None:
         r = best[1]
         out["best_run"] = int(r["run"])
-        out["best_values"] = {n: _number(r[n]) for n in spec.varied}
-        out["best_objective"] = _number(r[opt.objective])
+        out["best_values"] = {n: cell_number(r[n]) for n in spec.varied}
+        out["best_objective"] = cell_number(r[opt.objective])
     return out
 
 
@@ -223,7 +223,7 @@ def histograms(spec, rows: list):
     specs = spec.resolve().params.specs
     for k, m in enumerate(spec.metrics):
         ax = fig.add_subplot(nrows, ncols, k + 1)
-        values = np.array([_number(r[m]) for r in rows], float)
+        values = np.array([cell_number(r[m]) for r in rows], float)
         values = values[np.isfinite(values)]
         if values.size:
             ax.hist(values, bins=min(30, max(5, int(math.sqrt(values.size)) + 1)),
@@ -248,7 +248,7 @@ def write_final(out: Path, spec, cols: list, rows: list, *, wall_time_s: float,
     from sgo_drake.output import atomic_write_bytes, atomic_write_text, dumps_json
     from sgo_drake.studies.runner import header_line, row_line
 
-    rows = _sorted_unique(rows)
+    rows = unique_runs_in_order(rows)
     atomic_write_text(out / "results.csv", header_line(cols) + "".join(
         row_line(cols, r) for r in rows), force=True)
     summary = summarize(spec, rows)
@@ -331,4 +331,4 @@ def load_results(out_dir):
     spec = load_spec(out / "study.yaml", validate=False)
     cols = columns(spec)
     return frame_from_rows(spec.varied, spec.metrics, cols,
-                           _sorted_unique(read_rows(out / "results.csv", cols)))
+                           unique_runs_in_order(read_rows(out / "results.csv", cols)))

@@ -94,7 +94,7 @@ def execute_run(task: dict) -> dict:
     return row
 
 
-def _nominal_overrides(spec: StudySpec, values: dict):
+def nominal_overrides(spec: StudySpec, values: dict):
     """The controllers' model of a run: None (they know the drawn rig), or the fixed set
     with only the run's controller (``controller_model: nominal``)."""
     if spec.controller_model != "nominal":
@@ -109,7 +109,7 @@ def make_task(spec: StudySpec, index: int) -> dict:
     values = spec.values(index)
     return {"run": index, "scenario": spec.scenario, "controller": spec.controller,
             "overrides": spec.overrides(index), "values": values,
-            "nominal_overrides": _nominal_overrides(spec, values),
+            "nominal_overrides": nominal_overrides(spec, values),
             "metrics": list(spec.metrics), "time_limit_s": spec.time_limit_s}
 
 
@@ -421,7 +421,7 @@ def optimize_task(spec: StudySpec, index: int, values: dict) -> dict:
     return {"run": index, "scenario": spec.scenario, "controller": spec.controller,
             "overrides": spec.fixed_overrides() + [f"{k}={value_text(v)}"
                                                    for k, v in values.items()],
-            "values": values, "nominal_overrides": _nominal_overrides(spec, values),
+            "values": values, "nominal_overrides": nominal_overrides(spec, values),
             "metrics": list(spec.metrics), "time_limit_s": spec.time_limit_s}
 
 

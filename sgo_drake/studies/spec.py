@@ -230,10 +230,10 @@ def _field_of(name: str, config):
     where the name is not a parameter field with metadata (e.g. simulator_config.*)."""
     import typing
 
-    from sgo_drake.scenarios import _full_key
+    from sgo_drake.scenarios import full_key
 
     obj, f, hint = config, None, None
-    for part in _full_key(name).split("."):
+    for part in full_key(name).split("."):
         if not dataclasses.is_dataclass(obj):
             return None, None
         fields = {x.name: x for x in dataclasses.fields(obj)}
@@ -247,7 +247,7 @@ def _field_of(name: str, config):
 
 def check_support(dist: Distribution, config) -> None:
     """Refuse a distribution whose values fall outside the field's allowed range or type."""
-    from sgo_drake.params import _range_text
+    from sgo_drake.params import range_text
 
     f, hint = _field_of(dist.name, config)
     if f is None:
@@ -263,7 +263,7 @@ def check_support(dist: Distribution, config) -> None:
         bad = [v for v in dist.params if v not in meta["choices"]]
         if bad:
             raise SpecError(f"{where}: choice value {bad[0]!r} is outside the allowed "
-                            f"values of {dist.name}: {_range_text(meta)}")
+                            f"values of {dist.name}: {range_text(meta)}")
         return
     support = dist.support()
     if support is None or (meta["lo"] is None and meta["hi"] is None):
@@ -279,7 +279,7 @@ def check_support(dist: Distribution, config) -> None:
         hint_text = " (add bounds: [lo, hi] inside the range)" if \
             dist.kind in ("normal", "lognormal") else ""
         raise SpecError(f"{where}: the {dist.kind} draws span {what}[{lo:g}, {hi:g}], "
-                        f"outside the allowed range of {dist.name}, {_range_text(meta)}"
+                        f"outside the allowed range of {dist.name}, {range_text(meta)}"
                         f"{hint_text}")
 
 

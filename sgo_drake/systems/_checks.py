@@ -12,7 +12,7 @@ The checks accept exactly the objects the systems store, so scalar conversion
 
 from __future__ import annotations
 
-from sgo_drake.params import ParameterTypeError, _short_repr
+from sgo_drake.params import ParameterTypeError, short_repr
 
 
 #: The hint of a missing or wrong ``operating_point`` argument.
@@ -39,7 +39,7 @@ def expect_instance(owner: str, name: str, value, cls, *, optional: bool = False
     article = "an" if expected[:1] in "AEIOU" else "a"
     none_text = " or None" if optional else ""
     hint_text = f"; {hint}" if hint else ""
-    raise ParameterTypeError(f"{owner}: {name} = {_short_repr(value)} is invalid: expected "
+    raise ParameterTypeError(f"{owner}: {name} = {short_repr(value)} is invalid: expected "
                              f"{article} {expected}{none_text}, got {type(value).__name__}"
                              f"{hint_text}")
 

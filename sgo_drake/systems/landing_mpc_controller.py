@@ -22,7 +22,7 @@ from sgo_drake.params import (ActuatorLimits, LandingOfMpcParams, OperatingPoint
 from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.of_mpc_controller import _ESTIMATE, _SOLVERS, _STATS, MpcLeafSystem
 from sgo_drake.systems.of_mpc_controller import STAT_NAMES  # noqa: F401 (re-exported)
-from sgo_drake.systems.of_mpc_controller import _default_options as _osqp_options
+from sgo_drake.systems.of_mpc_controller import default_osqp_options as _osqp_options
 from sgo_drake.systems.pdt_landing_pam_controller import static_sag
 
 

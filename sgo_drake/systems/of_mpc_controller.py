@@ -106,7 +106,7 @@ def prediction_matrices(a: float, b: float, horizon: int) -> tuple:
     return Phi, Gamma, Gamma @ np.ones(N)
 
 
-def _default_options(solver_id, options: SolverOptions | None) -> SolverOptions:
+def default_osqp_options(solver_id, options: SolverOptions | None) -> SolverOptions:
     """``options`` if given; else, for OSQP: quiet, no polishing, tolerances 1e-9.
 
     OSQP 1.0 prints "Polishing not needed ..." on every solve without an active bound,
@@ -380,7 +380,7 @@ class OutputFeedbackMpcController(MpcLeafSystem):
         if not self.solver.available():
             raise RuntimeError(f"OutputFeedbackMpcController: solver {mpc.solver!r} is not "
                                f"available in this Drake build")
-        self.solver_options = _default_options(self.solver.solver_id(), solver_options)
+        self.solver_options = default_osqp_options(self.solver.solver_id(), solver_options)
         self._prepare_closed_form(np.full(N, limits.tau_min), np.full(N, limits.tau_max))
 
         # -- ports and state ----------------------------------------------------------

@@ -25,7 +25,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from sgo_drake.analysis.frequency import margins, write_loop_analysis
 from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, LinearModel,
                                        NoEquilibriumError, NotAnEquilibriumError,
-                                       build_analysis_loop, close_loop,
+                                       analysis_loop, close_loop,
                                        continuous_state_names, linearize,
                                        linearize_closed_loop,
                                        loop_transfer_model, ofmpc_linear_model, snapshot,
@@ -124,7 +124,7 @@ def test_pdtrc_loop_at_the_torque_is_the_boundary_layer_gain_over_the_plant(para
     """Applied torque measured on the plant side: d_ap = d exactly, the observer drops out,
     L = K_bl / (J s + c_r); closed-form margins."""
     K, J, c = hand_K_bl(params.descent), params.rig.J, params.rig.c_r
-    cl = build_analysis_loop(params, moon, "pdtrc")
+    cl = analysis_loop(build_descent(params, moon, "pdtrc"))
     L = loop_transfer_model(cl, t=T_OP, break_signal="tau")
     w = np.array([1.0, 30.0, 815.0, 1e4])
     assert np.allclose(L.frequency_response(w), K / (J * 1j * w + c), rtol=1e-6)
@@ -144,7 +144,7 @@ def test_ffpid_loop_keeps_its_anti_windup_path_closed_on_the_plant_side(params, 
     J, c = params.rig.J, params.rig.c_r
     p = (hand_K_bl(params.descent) + c) / J
     kp, ki = 2 * J * p - c, J * p * p
-    cl = build_analysis_loop(params, moon, "ffpid")
+    cl = analysis_loop(build_descent(params, moon, "ffpid"))
     ctx = snapshot(cl, T_OP)
     w = np.array([3.0, 100.0, 1000.0, 5e4])
     s = 1j * w
@@ -157,7 +157,7 @@ def test_ffpid_loop_keeps_its_anti_windup_path_closed_on_the_plant_side(params, 
 
 @pytest.mark.parametrize("controller", ["pdtrc", "ffpid", "ofmpc"])
 def test_input_sensitivity_equals_one_over_one_plus_L(params, moon, controller):
-    cl = build_analysis_loop(params, moon, controller)
+    cl = analysis_loop(build_descent(params, moon, controller))
     ctx = snapshot(cl, T_OP)
     closed = linearize_closed_loop(cl, ctx, inputs=["tau_in"], outputs=["tau"])
     L = loop_transfer_model(cl, ctx, "tau")

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from sgo_drake.analysis.linear import (build_analysis_loop, linearize_closed_loop,
+from sgo_drake.analysis.linear import (analysis_loop, linearize_closed_loop,
                                        ofmpc_sampled_data_model)
+from sgo_drake.diagrams.descent import build_descent
 from sgo_drake.analysis.sweep import compare, fit_sinusoid, sine_sweep
 from sgo_drake.params import Scenario, SgoParams
 from sgo_drake.systems.pdt_observer import linear_gain
@@ -24,7 +25,7 @@ def setup():
 def test_sine_sweep_of_the_nonlinear_loop_matches_the_linear_response(setup, controller):
     params, moon = setup
     assert max(DECADE) <= 0.11 * linear_gain(params.observer)
-    model = linearize_closed_loop(build_analysis_loop(params, moon, controller), t=0.2,
+    model = linearize_closed_loop(analysis_loop(build_descent(params, moon, controller)), t=0.2,
                                   inputs=["d"], outputs=["force_error"])
     sweep = sine_sweep(params, moon, controller, frequencies=DECADE, drive="d",
                        output="force_error", amplitude=0.05)
@@ -46,7 +47,7 @@ def test_sine_sweep_of_the_sampled_ofmpc_matches_its_sampled_data_response(setup
 def test_large_drive_leaves_the_observers_linear_range(setup):
     """|e| ~ |d| w / p_o must stay << eps_o = 0.4 N m: at 20 N m and 120 rad/s it does not."""
     params, moon = setup
-    model = linearize_closed_loop(build_analysis_loop(params, moon, "pdtrc"), t=0.2,
+    model = linearize_closed_loop(analysis_loop(build_descent(params, moon, "pdtrc")), t=0.2,
                                   inputs=["d"], outputs=["force_error"])
     sweep = sine_sweep(params, moon, "pdtrc", frequencies=(120.0,), drive="d",
                        output="force_error", amplitude=20.0)

@@ -8,7 +8,7 @@ import pytest
 
 from sgo_drake.analysis.landing_metrics import find_touchdown, landing_metrics
 from sgo_drake.analysis.simulate import SimulationResult, simulate
-from sgo_drake.diagrams.descent import ClosedLoop
+from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LandingControllerPorts,
                                         build_landing, register_landing_controller,
                                         touchdown_state)

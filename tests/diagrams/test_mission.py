@@ -8,7 +8,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from sgo_drake.analysis.landing_metrics import landing_metrics
 from sgo_drake.analysis.simulate import copy_simulator_config, simulate
-from sgo_drake.diagrams.descent import ClosedLoop
+from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.landing import build_landing
 from sgo_drake.diagrams.mission import build_mission, touchdown_time
 from sgo_drake.diagrams.signals import SIGNAL_UNITS

@@ -1,0 +1,194 @@
+"""The wiring every closed-loop builder shares: one place for each path into and out of
+the rig.
+
+=========================  ==============================================================
+the disturbances           :func:`add_disturbances` (drum torque d1 / d2, load force)
+the sensors                :func:`add_sensors` (noise, the tap on the measured speed, the
+                           filtered acceleration)
+the rig's inputs           :func:`add_rig_inputs` (disturbances into the rig through their
+                           taps, the measurements, the load-cell tap)
+the torque path            :func:`add_torque_path` (saturation, zero-order hold)
+the PAM (pressure) path    :func:`add_hold` (the held pressure command)
+=========================  ==============================================================
+
+The plant itself is :func:`sgo_drake.diagrams.plant.add_plant`; the controllers are
+their registries' (``sgo_drake.diagrams.controllers``, ``landing``).
+"""
+
+from __future__ import annotations
+
+from pydrake.common import RandomDistribution
+from pydrake.systems.primitives import (Adder, ConstantVectorSource, Gain, RandomSource,
+                                        Saturation, ZeroOrderHold)
+
+from sgo_drake.diagrams.plant import PlantHandles
+from sgo_drake.diagrams.signals import SignalSet
+from sgo_drake.diagrams.taps import NO_TAPS, Taps
+from sgo_drake.params import Scenario, SgoParams
+from sgo_drake.systems._checks import expect_instance
+from sgo_drake.systems.disturbances import DrumTorqueDisturbance, IrregularForceDisturbance
+from sgo_drake.systems.sensors import FilteredDerivative
+
+#: What the builders accept as ``taps`` (besides None).
+TAPS_TYPES = (Taps, type(NO_TAPS))
+
+
+def check_builder_args(owner: str, params, scenario, nominal=None, taps=None,
+                       taps_type=None) -> None:
+    """TypeError naming ``owner`` and the argument unless ``params`` is an SgoParams,
+    ``scenario`` a Scenario, ``nominal`` None or an SgoParams (and ``taps`` None or a
+    ``taps_type``)."""
+    expect_instance(owner, "params", params, SgoParams)
+    expect_instance(owner, "scenario", scenario, Scenario)
+    expect_instance(owner, "nominal", nominal, SgoParams, optional=True)
+    if taps_type is not None:
+        expect_instance(owner, "taps", taps, taps_type, optional=True, expected="Taps")
+
+
+def _noisy(builder, name, port, std, period, size=1):
+    """``port`` plus white Gaussian noise of ``std`` held for ``period``; ``port`` if std = 0."""
+    if std <= 0:
+        return port
+    noise = builder.AddNamedSystem(f"{name}_noise", RandomSource(
+        RandomDistribution.kGaussian, size, period))
+    gain = builder.AddNamedSystem(f"{name}_noise_gain", Gain(std, size))
+    adder = builder.AddNamedSystem(f"{name}_meas", Adder(2, size))
+    builder.Connect(noise.get_output_port(), gain.get_input_port())
+    builder.Connect(port, adder.get_input_port(0))
+    builder.Connect(gain.get_output_port(), adder.get_input_port(1))
+    return adder.get_output_port()
+
+
+def check_not_resting(scenario: Scenario, what: str) -> None:
+    """Refuse ``scenario.start = 'rest'`` (the landing's rest on the support) for a run that
+    starts with the descent."""
+    expect_instance("check_not_resting", "scenario", scenario, Scenario)
+    if scenario.start == "rest":
+        raise ValueError(f"scenario.start = 'rest' is invalid for a {what} run: allowed values "
+                         "are 'equilibrium' and 'hang' ('rest', on the support at the static "
+                         "sag, is a landing start)")
+
+
+def add_disturbances(builder, scenario: Scenario, t_final: float):
+    """Drum-torque (d1, d2) and load-force (irregular) disturbance sources."""
+    expect_instance("add_disturbances", "scenario", scenario, Scenario)
+    dist = scenario.disturbance
+    drum_kind = dist.kind if dist.kind in ("d1", "d2") else "none"
+    drum = builder.AddNamedSystem("drum_disturbance", DrumTorqueDisturbance(drum_kind, dist.scale))
+    if dist.kind == "irregular":
+        load = builder.AddNamedSystem("load_disturbance", IrregularForceDisturbance(
+            peak=dist.irregular_peak, bandwidth_hz=dist.irregular_bandwidth,
+            seed=dist.irregular_seed, duration=max(t_final, 1.0)))
+        load_port = load.GetOutputPort("disturbance")
+    else:
+        load = builder.AddNamedSystem("load_disturbance", ConstantVectorSource([0.0]))
+        load_port = load.get_output_port()
+    return drum.GetOutputPort("disturbance"), load_port
+
+
+def add_sensors(builder, params: SgoParams, plant: PlantHandles, period: float, systems: dict,
+                speed_taps=NO_TAPS):
+    """Measured signals (noise, filtered acceleration) as a name -> port dict. The measured
+    speed passes the tap point ``omega`` of ``speed_taps`` (injection ``n_omega``) before
+    the controllers and the acceleration filter read it."""
+    expect_instance("add_sensors", "params", params, SgoParams)
+    s = params.sensors
+    noise_period = period if period > 0 else 1e-3
+    measured = dict(plant.outputs)
+    measured["omega"] = speed_taps.route("omega", _noisy(
+        builder, "omega", plant.outputs["omega"], s.omega_noise_std, noise_period), "n_omega")
+    measured["F_p"] = _noisy(builder, "force", plant.outputs["F_p"], s.force_noise_std,
+                             noise_period)
+    if s.acceleration_source == "filtered":
+        deriv = builder.AddNamedSystem("acceleration_filter",
+                                       FilteredDerivative(s.derivative_time_constant))
+        builder.Connect(measured["omega"], deriv.GetInputPort("signal"))
+        measured["omega_dot"] = deriv.GetOutputPort("derivative")
+        systems["acceleration_filter"] = deriv
+    return measured
+
+
+def add_torque_path(builder, params: SgoParams, tau_command, period: float, systems: dict):
+    """Controller torque -> saturation (if on) -> zero-order hold (if period > 0)."""
+    expect_instance("add_torque_path", "params", params, SgoParams)
+    tau = tau_command
+    if params.sensors.saturate_torque:
+        sat = builder.AddNamedSystem("torque_saturation", Saturation(
+            [params.limits.tau_min], [params.limits.tau_max]))
+        builder.Connect(tau, sat.get_input_port())
+        tau = sat.get_output_port()
+        systems["torque_saturation"] = sat
+    if period > 0:
+        zoh = builder.AddNamedSystem("torque_hold", ZeroOrderHold(period, 1))
+        builder.Connect(tau, zoh.get_input_port())
+        tau = zoh.get_output_port()
+        systems["torque_hold"] = zoh
+    return tau
+
+
+def add_hold(builder, port, period: float, initial: float, name: str, systems: dict,
+             initializers: list):
+    """``port`` through a ZeroOrderHold of ``period`` starting at ``initial``; ``port`` if
+    period = 0."""
+    if period <= 0:
+        return port
+    zoh = builder.AddNamedSystem(name, ZeroOrderHold(period, 1))
+    builder.Connect(port, zoh.get_input_port())
+    systems[name] = zoh
+
+    def init(root_context, zoh=zoh, value=float(initial)):
+        zoh.SetVectorState(zoh.GetMyMutableContextFromRoot(root_context), [value])
+
+    initializers.append(init)
+    return zoh.get_output_port()
+
+
+def add_rig_inputs(builder, params: SgoParams, scenario: Scenario, ph: PlantHandles,
+                   period: float, systems: dict, taps, speed_tap: bool = False):
+    """The scenario's disturbances into the rig and the measured signals, through the tap
+    points ``d``, ``d_load``, ``force`` and, with ``speed_tap`` (the descent), ``omega``
+    (``taps`` is attached here, before its first point). Returns (drum disturbance, load
+    disturbance, measured ports by name)."""
+    expect_instance("add_rig_inputs", "params", params, SgoParams)
+    expect_instance("add_rig_inputs", "scenario", scenario, Scenario)
+    taps.attach(builder)
+    drum_d, load_d = add_disturbances(builder, scenario, scenario.t_final)
+    drum_d, load_d = taps.route("d", drum_d), taps.route("d_load", load_d)
+    builder.Connect(drum_d, ph.inputs["drum_disturbance"])
+    builder.Connect(load_d, ph.inputs["load_disturbance"])
+    measured = add_sensors(builder, params, ph, period, systems,
+                           taps if speed_tap else NO_TAPS)
+    measured["F_p"] = taps.route("force", measured["F_p"], "n_force")
+    return drum_d, load_d, measured
+
+
+def add_landing_probes(taps, ph: PlantHandles, signals: SignalSet, force_ref) -> None:
+    """Offer the logged signals, ``force_error`` and ``slack`` to ``taps``; export ``y``."""
+    for name, port in signals.ports.items():
+        taps.probe(name, port)
+    taps.difference("force_error", ph.outputs["F_p"], force_ref)
+    taps.difference("slack", ph.outputs["x1"], ph.outputs["x2"])
+    taps.finish(ph.outputs["x2_dot"])
+
+
+def log_plant_signals(signals: SignalSet, ph: PlantHandles) -> None:
+    """The rig's signals every landing and mission run logs."""
+    for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g", "u"):
+        signals.add(name, ph.outputs[name])
+    signals.add("x_p", ph.pam.GetOutputPort("length"))
+
+
+def log_measured_signals(signals: SignalSet, ph: PlantHandles, measured: dict) -> None:
+    if measured["omega"] is not ph.outputs["omega"]:
+        signals.add("omega_meas", measured["omega"])
+    if measured["omega_dot"] is not ph.outputs["omega_dot"]:
+        signals.add("omega_dot_meas", measured["omega_dot"])
+    if measured["F_p"] is not ph.outputs["F_p"]:
+        signals.add("F_meas", measured["F_p"])
+
+
+def check_full_plant(plant: str, what: str) -> None:
+    if plant != "full":
+        raise ValueError(f"plant = {plant!r} is invalid for the {what}: allowed value is "
+                         "'full' (the landing needs the PAM and the support; the reduced "
+                         "model has neither)")
