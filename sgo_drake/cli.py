@@ -600,8 +600,8 @@ def make_parser() -> argparse.ArgumentParser:
     drw.add_argument("--controller", choices=_controller_names(), default=None,
                      help="controller (default pdtrc)")
     drw.add_argument("--max-depth", type=int, default=1, metavar="N",
-                     help="subdiagram levels to expand, >= 0 (default 1: the plant as one "
-                          "block)")
+                     help="subdiagram levels to expand, >= 0 (default 1: the rig and the "
+                          "signal logger as one block each; 2 opens them)")
     drw.add_argument("--out", required=True, metavar="FILE.{svg,png,pdf}",
                      help="output file; its extension picks the format")
     drw.add_argument("--force", action="store_true",

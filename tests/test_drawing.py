@@ -86,3 +86,20 @@ def test_the_drawing_names_are_public():
     from sgo_drake import drawing
 
     assert sgo_drake.draw_diagram is drawing.draw_diagram
+
+
+@pytest.mark.parametrize("scenario", ["descent-moon", "mission-moon"])
+def test_depth_1_draws_the_rig_and_the_logger_as_one_block_each_and_depth_2_opens_them(
+        scenario):
+    """Graphviz strings (no `dot` needed): at depth 1 the rig and the logger are boxes
+    (their parts absent), at depth 2 the rig's parts and the logger's mux appear."""
+    from sgo_drake.scenarios import build, resolve_run
+
+    diagram = build(resolve_run(scenario)).diagram
+    shallow, deep = (diagram.GetGraphvizString(max_depth=d) for d in (1, 2))
+    assert shallow != deep
+    assert "rig" in shallow and "signal_logger" in shallow
+    for part in ("motor_drum", "signal_mux", "log_sink"):
+        assert part not in shallow and part in deep
+    top = [s.get_name() for s in diagram.GetSystems()]
+    assert top[0] == "rig" and "motor_drum" not in top and "signal_mux" not in top

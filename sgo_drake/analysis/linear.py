@@ -206,7 +206,7 @@ def _smoothing_notes(loop, ctx) -> list:
                          f"{eta:g} rad/s): Taylor model of the nonlinear branch of eq. (22)")
     obs = loop.systems.get("observer")
     if obs is not None and hasattr(obs, "d_ap"):
-        sub = loop.diagram.GetSubsystemContext(obs, ctx)
+        sub = obs.GetMyContextFromRoot(ctx)
         e = float(obs.d_hat_value(sub) - obs.d_ap(sub))
         notes.append(f"PdTDO error e = {e:.3g} N m at the operating point; law "
                      f"{p.observer.gain_form!r}, differentiable at e = 0 (literal slope G/eps_o)")

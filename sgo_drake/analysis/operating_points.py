@@ -32,7 +32,7 @@ from sgo_drake.analysis.simulate import copy_simulator_config
 
 def eval_port(diagram, port, root_context) -> float:
     """The scalar value of an internal output ``port`` of ``diagram`` in ``root_context``."""
-    return float(port.Eval(diagram.GetSubsystemContext(port.get_system(), root_context))[0])
+    return float(port.Eval(port.get_system().GetMyContextFromRoot(root_context))[0])
 
 
 def continuous_states_by_path(diagram, root_context) -> dict:
@@ -57,20 +57,13 @@ def leaf_contexts(system, context, prefix=""):
         yield prefix or system.get_name(), system, context
 
 
-#: Names of the continuous states of this project's systems, by class.
-_LOCAL_STATE_NAMES = {
-    "MotorDrum": ("x1", "omega"), "SuspendedLoad": ("x2", "x2_dot"),
-    "PneumaticMuscle": ("u",), "PdTDisturbanceObserver": ("d_hat",),
-    "FeedforwardPidController": ("q", "z"), "FilteredDerivative": ("z",),
-}
-
-
 def _class_key(system) -> str:
     return type(system).__name__.split("_\U0001d4e3")[0].split("_[")[0]
 
 
 def continuous_state_names(system) -> list:
-    """Names ``"<subsystem>.<state>"`` of the continuous state vector of ``system``.
+    """Names ``"<subsystem>.<state>"`` of the continuous state vector of ``system``; the
+    state names are the ones each system declares (its ``state_names``), ``x[j]`` else.
 
     The order is Drake's (a diagram stacks all q, then all v, then all z); it is found by
     writing markers into each subsystem's state, not assumed.
@@ -81,21 +74,38 @@ def continuous_state_names(system) -> list:
         return []
     names = {}
     marker = 1.0
-    for path, leaf, sub in leaf_contexts(system, ctx):
+    leaves = [(path, leaf, sub) for path, leaf, sub in leaf_contexts(system, ctx)
+              if sub.num_continuous_states()]
+    shown = _short_paths([path for path, _, _ in leaves])
+    for path, leaf, sub in leaves:
         k = sub.num_continuous_states()
-        if k == 0:
-            continue
-        local = getattr(leaf, "state_names", None) or _LOCAL_STATE_NAMES.get(
-            _class_key(leaf), ())
+        local = getattr(leaf, "state_names", None) or ()  # declared by the system
         values = []
         for j in range(k):
             label = local[j] if j < len(local) else f"x[{j}]"
-            names[marker] = f"{path}.{label}" if isinstance(system, Diagram) else label
+            names[marker] = f"{shown[path]}.{label}" if isinstance(system, Diagram) else label
             values.append(marker)
             marker += 1.0
         sub.SetContinuousState(np.array(values))
     vec = ctx.get_continuous_state_vector().CopyToVector()
     return [names.get(float(v), f"x[{i}]") for i, v in enumerate(vec)]
+
+
+def _short_paths(paths: list) -> dict:
+    """Each subsystem path shortened to its shortest unique tail (``rig/motor_drum`` ->
+    ``motor_drum`` while no other leaf is called that): a block adds no word to the state
+    names of its parts."""
+    out = {}
+    for path in paths:
+        parts = path.split("/")
+        for n in range(1, len(parts) + 1):
+            tail = "/".join(parts[-n:])
+            if sum(p == tail or p.endswith("/" + tail) for p in paths) == 1:
+                out[path] = tail
+                break
+        else:
+            out[path] = path
+    return out
 
 
 _SAMPLED_HINT = ("linearise the sampled controller's continuous counterpart "
@@ -392,7 +402,7 @@ def linearize(system, context, input_port=None, output_port=None, *,
 def plant_value(closed_loop, context, signal):
     """The closed-loop value of the break signal at ``context`` (applied torque or speed)."""
     drum = closed_loop.plant.motor_drum
-    sub = closed_loop.diagram.GetSubsystemContext(drum, context)
+    sub = drum.GetMyContextFromRoot(context)
     if signal == "tau":
         return float(drum.GetInputPort("tau").Eval(sub)[0])
     return float(drum.GetOutputPort("omega").Eval(sub)[0])

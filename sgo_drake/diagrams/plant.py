@@ -1,9 +1,10 @@
-"""The rig as a Drake subdiagram: motor-drum, PAM, load and landing support.
+"""The rig as one Drake Diagram block: motor-drum, PAM, load and landing support.
 
-``add_plant`` wires the parts into a caller's ``DiagramBuilder`` and returns a
-:class:`PlantHandles` whose ``inputs`` and ``outputs`` map the rig's signal names to the
-ports to connect or log. ``build_plant_diagram`` wraps that into a standalone Diagram whose
-exported ports carry the same names.
+``build_plant_diagram`` builds the block (named ``rig``), its signals exported by name;
+``add_plant`` adds it to a caller's ``DiagramBuilder`` as ONE subsystem, the way every
+loop builder takes it, and returns a :class:`PlantHandles` whose ``inputs`` and ``outputs``
+are the block's exported ports (to connect or log) and whose ``motor_drum``, ``pam``,
+``load``, ``support`` are the parts inside (their states, their contexts from the root).
 
 Signals (SI units, up positive):
 
@@ -13,7 +14,8 @@ inputs                    ``tau`` (N m, reducer output), ``pressure_command`` (b
                           (N)
 outputs                   ``x1``, ``x1_dot``, ``omega``, ``omega_dot``, ``x2``, ``x2_dot``,
                           ``F_p`` (PAM force, the load-cell reading), ``F_g`` (support force),
-                          and ``u`` (PAM pressure acting, ``full`` only)
+                          and ``u`` (PAM pressure acting) and ``x_p`` (PAM length), ``full``
+                          only
 ========================  ===============================================================
 
 The ``reduced`` plant is the paper's eq. (7): a rigid PAM, ``x2 = x1``, no support.
@@ -49,13 +51,22 @@ class PlantHandles:
     support: object = None
     inputs: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
+    rig: object = None  # the block (a Diagram) the parts live in
 
 
 def add_plant(builder: DiagramBuilder, params: SgoParams, variant: str = "full") -> PlantHandles:
-    """Add the rig to ``builder``; inputs are left unconnected for the caller."""
+    """Add the rig to ``builder`` as one subsystem (:func:`build_plant_diagram`); its
+    inputs are left unconnected for the caller."""
     expect_instance("add_plant", "builder", builder, DiagramBuilder)
     expect_instance("add_plant", "params", params, SgoParams)
     check_choice("plant", variant, PLANT_VARIANTS)
+    rig, handles = build_plant_diagram(params, variant)
+    builder.AddSystem(rig)
+    return handles
+
+
+def _add_parts(builder: DiagramBuilder, params: SgoParams, variant: str) -> PlantHandles:
+    """The rig's parts wired into ``builder``; handles on the parts' own ports."""
     if variant == "reduced":
         drum = builder.AddNamedSystem("motor_drum", MotorDrum(params.rig, "reduced"))
         zero = builder.AddNamedSystem("no_support", ConstantVectorSource([0.0]))
@@ -95,21 +106,28 @@ def add_plant(builder: DiagramBuilder, params: SgoParams, variant: str = "full")
                  "omega_dot": drum.GetOutputPort("omega_dot"),
                  "x2": load.GetOutputPort("x2"), "x2_dot": load.GetOutputPort("x2_dot"),
                  "F_p": pam.GetOutputPort("force"), "F_g": support.GetOutputPort("force"),
-                 "u": pam.GetOutputPort("pressure")}
+                 "u": pam.GetOutputPort("pressure"), "x_p": pam.GetOutputPort("length")}
     return h
 
 
 def build_plant_diagram(params: SgoParams, variant: str = "full"):
-    """The rig alone as a Diagram, every signal exported by name. Returns (diagram, handles)."""
+    """The rig as one Diagram block named ``rig``, every signal exported by name. Returns
+    (diagram, handles): ``handles.inputs`` / ``outputs`` are the diagram's ports,
+    ``handles.motor_drum`` ... the parts inside it."""
     expect_instance("build_plant_diagram", "params", params, SgoParams)
+    check_choice("plant", variant, PLANT_VARIANTS)
     builder = DiagramBuilder()
-    h = add_plant(builder, params, variant)
-    for name, port in h.inputs.items():
+    parts = _add_parts(builder, params, variant)
+    for name, port in parts.inputs.items():
         builder.ExportInput(port, name)
-    for name, port in h.outputs.items():
+    for name, port in parts.outputs.items():
         builder.ExportOutput(port, name)
     diagram = builder.Build()
-    diagram.set_name(f"sgo_plant_{variant}")
+    diagram.set_name("rig")
+    h = PlantHandles(variant, parts.motor_drum, parts.pam, parts.load, parts.support,
+                     rig=diagram)
+    h.inputs = {name: diagram.GetInputPort(name) for name in parts.inputs}
+    h.outputs = {name: diagram.GetOutputPort(name) for name in parts.outputs}
     return diagram, h
 
 

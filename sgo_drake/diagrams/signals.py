@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 #: Units of every signal name the builders use (CSV headers read ``name [unit]``).
@@ -47,21 +48,29 @@ class SignalSet:
 
 
 def add_signal_logger(builder, signals: SignalSet, period: float, on_signals=None):
-    """Mux every signal of ``signals`` into one VectorLogSink published every ``period`` s.
+    """Log every signal of ``signals`` every ``period`` s: one block ``signal_logger`` (a
+    Diagram: the signals' mux and a VectorLogSink, folded so that a drawing shows one box,
+    not a many-input mux), its inputs named after the signals, its output ``signals`` the
+    muxed vector. Returns the VectorLogSink (``FindLog`` takes the root context).
 
-    ``on_signals(builder, mux_output_port, names)``, if given, wires more consumers of the
-    same vector (e.g. :func:`meshcat_view`'s live rig view).
+    ``on_signals(builder, signals_output_port, names)``, if given, wires more consumers of
+    the same vector (e.g. :func:`meshcat_view`'s live rig view).
     """
     if not period > 0:
         raise ValueError(f"log period = {period!r} is invalid: allowed range is (0, inf) s")
-    mux = builder.AddNamedSystem("signal_mux", Multiplexer([1] * len(signals.ports)))
-    for i, port in enumerate(signals.ports.values()):
-        builder.Connect(port, mux.get_input_port(i))
-    logger = LogVectorOutput(mux.get_output_port(), builder, period)
-    logger.set_name("signal_logger")
+    inner = DiagramBuilder()
+    mux = inner.AddNamedSystem("signal_mux", Multiplexer([1] * len(signals.ports)))
+    for i, name in enumerate(signals.ports):
+        inner.ExportInput(mux.get_input_port(i), name)
+    sink = LogVectorOutput(mux.get_output_port(), inner, period)
+    sink.set_name("log_sink")
+    inner.ExportOutput(mux.get_output_port(), "signals")
+    block = builder.AddNamedSystem("signal_logger", inner.Build())
+    for name, port in signals.ports.items():
+        builder.Connect(port, block.GetInputPort(name))
     if on_signals is not None:
-        on_signals(builder, mux.get_output_port(), signals.names)
-    return logger
+        on_signals(builder, block.GetOutputPort("signals"), signals.names)
+    return sink
 
 
 def meshcat_view(meshcat, params, scenario, phase: str):

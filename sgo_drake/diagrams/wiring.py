@@ -175,7 +175,7 @@ def log_plant_signals(signals: SignalSet, ph: PlantHandles) -> None:
     """The rig's signals every landing and mission run logs."""
     for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g", "u"):
         signals.add(name, ph.outputs[name])
-    signals.add("x_p", ph.pam.GetOutputPort("length"))
+    signals.add("x_p", ph.outputs["x_p"])
 
 
 def log_measured_signals(signals: SignalSet, ph: PlantHandles, measured: dict) -> None:

@@ -119,6 +119,9 @@ def FeedforwardPidController_(T):
             omega_error (rad/s): w (feedthrough of omega, omega_ref).
         """
 
+        #: names of the continuous states, in order (integral, derivative filter (if any))
+        state_names = ("q", "z")
+
         def _construct(self, rig: RigParams = RigParams(),
                        descent: DescentControllerParams = DescentControllerParams(),
                        ffpid: FfPidParams = FfPidParams(),

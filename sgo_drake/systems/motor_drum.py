@@ -42,6 +42,9 @@ def MotorDrum_(T):
             cable_force (N, ``reduced`` only; feedthrough).
         """
 
+        #: names of the continuous states, in order (drum position (q) and speed (v))
+        state_names = ("x1", "omega")
+
         def _construct(self, rig: RigParams = RigParams(), variant: str = "full",
                        converter=None):
             LeafSystem_[T].__init__(self, converter=converter)

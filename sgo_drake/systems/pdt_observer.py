@@ -77,6 +77,9 @@ def PdTDisturbanceObserver_(T):
             d_ap (N m): apparent disturbance (direct feedthrough of the inputs).
         """
 
+        #: names of the continuous states, in order (the estimate, continuous form)
+        state_names = ("d_hat",)
+
         def _construct(self, rig: RigParams = RigParams(),
                        observer: ObserverParams = ObserverParams(), form: str = "descent",
                        sample_period: float = 0.0, converter=None):

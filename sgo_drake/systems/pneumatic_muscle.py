@@ -51,6 +51,9 @@ def PneumaticMuscle_(T):
             length (m): x_p (feedthrough of x1, x2).
         """
 
+        #: names of the continuous states, in order (the acting pressure, with a valve lag)
+        state_names = ("u",)
+
         def _construct(self, pam: PamParams = PamParams(), converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             expect_instance("PneumaticMuscle", "pam", pam, PamParams)

@@ -34,6 +34,9 @@ def FilteredDerivative_(T):
             derivative (u/s): the filtered derivative (direct feedthrough of ``signal``).
         """
 
+        #: names of the continuous states, in order (the filter state)
+        state_names = ("z",)
+
         def _construct(self, time_constant: float = 1e-3, converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             if isinstance(time_constant, bool) or \

@@ -29,6 +29,9 @@ def SuspendedLoad_(T):
             x2_ddot (m/s^2): direct feedthrough of the inputs.
         """
 
+        #: names of the continuous states, in order (load position (q) and velocity (v))
+        state_names = ("x2", "x2_dot")
+
         def _construct(self, rig: RigParams = RigParams(), converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             expect_instance("SuspendedLoad", "rig", rig, RigParams)

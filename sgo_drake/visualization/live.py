@@ -86,7 +86,8 @@ class RigMeshcatPublisher(LeafSystem):
 
 def add_rig_publisher(builder, signals_port, signal_names, meshcat, **kwargs):
     """Add a :class:`RigMeshcatPublisher` to ``builder`` fed by ``signals_port`` (a vector
-    output in the layout of ``signal_names``, e.g. the builders' ``signal_mux``)."""
+    output in the layout of ``signal_names``, e.g. the ``signals`` output of the builders'
+    ``signal_logger`` block)."""
     publisher = builder.AddNamedSystem("rig_meshcat_publisher",
                                        RigMeshcatPublisher(meshcat, signal_names, **kwargs))
     builder.Connect(signals_port, publisher.get_input_port(0))

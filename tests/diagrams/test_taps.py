@@ -51,11 +51,11 @@ def test_an_injection_adds_at_its_tap_point(moon):
     ctx = loop.create_context()
     loop.diagram.GetInputPort("u").FixValue(ctx, [0.25])
     u_rig = loop.diagram.GetOutputPort("y").Eval(ctx)[0]
-    sub = loop.diagram.GetSubsystemContext(loop.plant.pam, ctx)
+    sub = loop.plant.pam.GetMyContextFromRoot(ctx)
     assert u_rig == pytest.approx(loop.plant.pam.GetInputPort("pressure_command").Eval(sub)[0])
     law = loop.systems["pam_controller"]
     law_u = law.GetOutputPort("pressure_command").Eval(
-        loop.diagram.GetSubsystemContext(law, ctx))[0]
+        law.GetMyContextFromRoot(ctx))[0]
     assert u_rig == pytest.approx(law_u + 0.25, abs=1e-12)
 
 
@@ -67,7 +67,7 @@ def test_a_cut_exports_the_plant_side_and_probes_the_return(moon):
     ctx = loop.create_context()
     loop.diagram.GetInputPort("u").FixValue(ctx, [123.0])
     drum = loop.plant.motor_drum
-    tau_rig = drum.GetInputPort("tau").Eval(loop.diagram.GetSubsystemContext(drum, ctx))[0]
+    tau_rig = drum.GetInputPort("tau").Eval(drum.GetMyContextFromRoot(ctx))[0]
     assert tau_rig == 123.0
     r, F_s = params.rig.r, params.rig.M * (params.rig.g - scenario.a_r)
     tau_return = loop.diagram.GetOutputPort("y").Eval(ctx)[0]
