@@ -1,7 +1,7 @@
 """The paper's baselines (Section 4) as descent controllers: ``ffpid`` and ``ofmpc``.
 
-Registered in ``DESCENT_CONTROLLERS`` on import (``controllers.py`` imports this module at
-its end). Their parameters are ``params.ffpid`` and ``params.ofmpc``.
+Registered in ``DESCENT_CONTROLLERS`` (``registry.py``) on import; ``controllers.py``
+imports this module, which imports only the registry. Their parameters are ``params.ffpid`` and ``params.ofmpc``.
 """
 
 from __future__ import annotations
@@ -9,8 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 from sgo_drake.params import FfPidParams, OfMpcParams
-from sgo_drake.diagrams.controllers import (ControllerInputs, ControllerPorts,
-                                            register_descent_controller)
+from sgo_drake.diagrams.registry import DESCENT_CONTROLLERS, ControllerInputs, ControllerPorts
 from sgo_drake.systems.ff_pid_controller import FeedforwardPidController
 from sgo_drake.systems.of_mpc_controller import OutputFeedbackMpcController
 
@@ -25,7 +24,7 @@ def ofmpc_params(params) -> OfMpcParams:
     return params.ofmpc
 
 
-@register_descent_controller("ffpid")
+@DESCENT_CONTROLLERS.register("ffpid")
 def add_ffpid(ci: ControllerInputs) -> ControllerPorts:
     """Feedforward PID (no observer); anti-windup from the applied torque."""
     b = ci.builder
@@ -43,7 +42,7 @@ def add_ffpid(ci: ControllerInputs) -> ControllerPorts:
         systems={"controller": controller})
 
 
-@register_descent_controller("ofmpc")
+@DESCENT_CONTROLLERS.register("ofmpc")
 def add_ofmpc(ci: ControllerInputs) -> ControllerPorts:
     """Output-feedback MPC: observer on the measured omega and the applied torque, one QP
     per period. The Kalman filter's speed noise is at least ``sensors.omega_noise_std``.

@@ -9,56 +9,14 @@ signal are applied by the builder, the same for every controller.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Callable
-
-from sgo_drake.params import SgoParams
+from sgo_drake.diagrams.registry import (  # noqa: F401  (the interface, re-exported)
+    DESCENT_CONTROLLERS, ControllerInputs, ControllerPorts)
 from sgo_drake.systems.pdt_descent_controller import PdTDescentController
 from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_period
 
 
-@dataclass
-class ControllerInputs:
-    """What a controller may connect to.
-
-    ``measured`` holds the sensor ports (noisy where noise is on): ``omega``,
-    ``omega_dot``, ``F_p``, ``x1``, ``x1_dot``, ``x2``, ``x2_dot``. ``reference`` holds
-    ``omega_ref``, ``omega_ref_dot``, ``force_ref``. ``params`` is the controller's nominal
-    model (the paper's barred values).
-    """
-
-    builder: object
-    params: SgoParams
-    a_r: float
-    measured: dict
-    reference: dict
-    sample_period: float = 0.0
-
-
-@dataclass
-class ControllerPorts:
-    """What a controller gives back to the builder."""
-
-    tau_command: object  # output port, N m, before saturation
-    tau_applied_inputs: list = field(default_factory=list)  # inputs fed the applied torque
-    logged: dict = field(default_factory=dict)  # extra signals to log, name -> port
-    systems: dict = field(default_factory=dict)  # its systems, by role
-    holds_output: bool = False  # a discrete controller: the builder adds no zero-order hold
-
-
-DESCENT_CONTROLLERS: dict[str, Callable[[ControllerInputs], ControllerPorts]] = {}
-
-
-def register_descent_controller(name: str):
-    """Decorator: make ``add(inputs) -> ControllerPorts`` selectable as ``name``."""
-
-    def decorator(fn):
-        if name in DESCENT_CONTROLLERS:
-            raise ValueError(f"descent controller {name!r} is already registered")
-        DESCENT_CONTROLLERS[name] = fn
-        return fn
-
-    return decorator
+#: :meth:`ControllerRegistry.register` of the descent registry.
+register_descent_controller = DESCENT_CONTROLLERS.register
 
 
 def add_pdt_observer(ci: ControllerInputs, form: str = "descent"):
@@ -104,4 +62,5 @@ def add_pdtrc(ci: ControllerInputs) -> ControllerPorts:
     return ports
 
 
-from sgo_drake.diagrams import baseline_controllers  # noqa: E402,F401  (registers ffpid, ofmpc)
+# the baselines register too (they import the registry, not this module: no cycle)
+from sgo_drake.diagrams import baseline_controllers  # noqa: E402,F401

@@ -34,12 +34,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Callable
 
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.diagrams.loop import ClosedLoop
+from sgo_drake.diagrams.registry import LANDING_CONTROLLERS
 from sgo_drake.diagrams.plant import PlantState, add_plant
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
@@ -112,19 +112,8 @@ class LandingControllerPorts:
     initializers: list = field(default_factory=list)  # fn(root_context) at initialisation
 
 
-LANDING_CONTROLLERS: dict[str, Callable[[LandingControllerInputs], LandingControllerPorts]] = {}
-
-
-def register_landing_controller(name: str):
-    """Decorator: make ``add(inputs) -> LandingControllerPorts`` selectable as ``name``."""
-
-    def decorator(fn):
-        if name in LANDING_CONTROLLERS:
-            raise ValueError(f"landing controller {name!r} is already registered")
-        LANDING_CONTROLLERS[name] = fn
-        return fn
-
-    return decorator
+#: :meth:`~sgo_drake.diagrams.registry.ControllerRegistry.register` of the landing registry.
+register_landing_controller = LANDING_CONTROLLERS.register
 
 
 def add_load_cell_observer(builder, params: SgoParams, measured: dict, sample_period: float,
