@@ -231,9 +231,7 @@ def _linearize_at(rest_or_snapshot, params, scenario, controller, pam_law, input
     loop.taps.fix(loop.diagram, ctx, u0)
     model = linearize(loop.diagram, ctx, "u" if inputs else None, "y" if outputs else None,
                       allow_non_equilibrium=allow, input_names=inputs,
-                      output_names=loop.taps.output_names, check_output=False)
-    if outputs:
-        model = model.select(outputs=list(range(len(outputs))))  # the guard dropped
+                      output_names=loop.taps.output_names, guarded=bool(outputs))
     model.notes = model.notes + extra_notes + (
         [f"loop broken at {break_signal!r}"] if break_signal else [])
     return model

@@ -279,8 +279,7 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
     model = linearize(loop.diagram, ctx, "u" if inputs else None, "y" if outputs else None,
                       allow_non_equilibrium=allow, equilibrium_tolerance=equilibrium_tolerance,
                       input_names=inputs, output_names=loop.taps.output_names,
-                      check_output=False)
-    model = model.select(outputs=list(range(len(outputs)))) if outputs else model
+                      guarded=bool(outputs))
     model.notes = (model.notes + loop.notes + _smoothing_notes(loop, ctx)
                    + ([f"snapshot of the trajectory at t = {snap_t:g} s"]
                       if snap_t is not None else [])

@@ -338,7 +338,8 @@ def _output_depends(system, context, output_port, input_port) -> bool:
 
 def linearize(system, context, input_port=None, output_port=None, *,
               allow_non_equilibrium: bool = False, equilibrium_tolerance: float = 1e-6,
-              input_names=None, output_names=None, check_output=True) -> LinearModel:
+              input_names=None, output_names=None, check_output=True,
+              guarded: bool = False) -> LinearModel:
     """Linearise ``system`` at ``context`` between one exported input and output port.
 
     ``input_port`` / ``output_port``: a port index or name of ``system`` (None: none).
@@ -348,6 +349,13 @@ def linearize(system, context, input_port=None, output_port=None, *,
     Raises :class:`DiscreteStateError` first if the context holds discrete or abstract
     state, and :class:`LinearizationError` for an output with no dependence on state or
     input (Drake 1.51 would segfault).
+
+    The one place the segfault is worked around: ``guarded`` says the output's last
+    element is the guard :func:`~sgo_drake.diagrams.taps.export_signals` appends (a signal
+    that surely depends on the state, so Drake's ``Linearize`` has something to
+    differentiate); the dependence check is then skipped and the guard dropped from the
+    model. ``tests/analysis/test_linearize_guard.py`` shows the crash on the installed
+    Drake; when it stops crashing the guard can go.
     """
     check_linearizable(system, context)
     iport = None if input_port is None else (
@@ -359,7 +367,8 @@ def linearize(system, context, input_port=None, output_port=None, *,
     if iport is not None and not iport.HasValue(context):
         raise LinearizationError(f"input port {iport.get_name()!r} has no value in the "
                                  "context: fix it at the operating value")
-    if check_output and oport is not None and not _output_depends(system, context, oport, iport):
+    if check_output and not guarded and oport is not None and \
+            not _output_depends(system, context, oport, iport):
         raise LinearizationError(
             f"output port {oport.get_name()!r} does not depend on the state or the input at "
             "this operating point (a constant source?): Drake 1.51's Linearize would crash "
@@ -396,7 +405,8 @@ def linearize(system, context, input_port=None, output_port=None, *,
     op = {"t": float(context.get_time()),
           "x0": context.get_continuous_state_vector().CopyToVector() if n else np.zeros(0),
           "u0": u0, "y0": y0, "xdot0": xdot}
-    return LinearModel(A, B, C, D, names, input_names, output_names, 0.0, notes, op)
+    model = LinearModel(A, B, C, D, names, input_names, output_names, 0.0, notes, op)
+    return model.select(outputs=list(range(p - 1))) if guarded and p else model
 
 
 def plant_value(closed_loop, context, signal):

@@ -80,10 +80,9 @@ def linearize_plant(params: SgoParams, scenario, plant: str = "reduced",
         if tau is None:
             raise ValueError("linearize_plant: give tau with a state dict")
     diagram.GetInputPort("u").FixValue(ctx, [tau, 0.0, 0.0])
-    model = linearize(diagram, ctx, "u", "y", allow_non_equilibrium=True,
-                      input_names=list(PLANT_INPUTS), output_names=list(outputs) + ["guard"],
-                      check_output=False)
-    return model.select(outputs=list(range(len(outputs))))
+    return linearize(diagram, ctx, "u", "y", allow_non_equilibrium=True,
+                     input_names=list(PLANT_INPUTS), output_names=list(outputs) + ["guard"],
+                     guarded=True)
 
 
 def discretize_zoh(model: LinearModel, h: float) -> LinearModel:
