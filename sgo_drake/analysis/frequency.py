@@ -278,6 +278,48 @@ class LoopAnalysis:
         return out
 
 
+#: Below this |L| everywhere on the grid, a loop transfer is zero to rounding.
+ZERO_LOOP_GAIN = 1e-9
+
+
+def loop_analysis(controller: str, plant: str, break_signal: str, freq, loop_model,
+                  closed_model, plant_model, *, disturbance: str, velocity_output: str,
+                  operating_time: float, response_model=None) -> LoopAnalysis:
+    """The loop analysis of any phase from its three linear models: the loop transfer ``L``
+    (``loop_model``, broken at ``break_signal``), the closed loop and the rig alone with
+    its inputs held. ``S = 1 / (1 + L)``, ``T = L / (1 + L)``, the margins, the responses
+    of ``force_error`` and ``velocity_output`` to ``disturbance`` (from ``response_model``,
+    default the closed loop) and the rejection bandwidth, the -3 dB crossing from below of
+    ``|closed / plant|``. An ``L`` below :data:`ZERO_LOOP_GAIN` on the whole grid is zero
+    (rounding: no feedback passes the signal), and its note says so."""
+    response_model = closed_model if response_model is None else response_model
+    L = loop_model.frequency_response(freq)
+    peak = float(np.max(np.abs(L)))
+    if peak < ZERO_LOOP_GAIN:
+        said = (f"|L| <= {peak:.3g} over the frequency range: no feedback passes "
+                f"{break_signal!r} (its uses cancel), L = 0")
+        loop_model = LinearModel(loop_model.A, loop_model.B, 0.0 * loop_model.C,
+                                 0.0 * loop_model.D, loop_model.state_names, [break_signal],
+                                 ["L"], loop_model.dt, [*loop_model.notes, said],
+                                 loop_model.operating_point)
+        L = np.zeros_like(L)
+    g_cl = response_model.transfer("force_error", disturbance)
+    g_ol = plant_model.transfer("force_error", disturbance)
+    return LoopAnalysis(
+        controller=controller, plant=plant, break_signal=break_signal, freq=freq, L=L,
+        S=1.0 / (1.0 + L), T=L / (1.0 + L),
+        d_to_force_error=response_model.frequency_response(freq, disturbance, "force_error"),
+        d_to_velocity_error=response_model.frequency_response(freq, disturbance,
+                                                              velocity_output),
+        plant_d_to_force_error=plant_model.frequency_response(freq, disturbance,
+                                                              "force_error"),
+        margins=margins(freq, loop_model),
+        rejection_bandwidth_rad_s=crossing_from_below(freq, lambda w: g_cl(w) / g_ol(w)),
+        loop_model=loop_model, closed_model=closed_model, plant_model=plant_model,
+        operating_time=float(operating_time), notes=list(loop_model.notes),
+        response_model=response_model, disturbance=disturbance)
+
+
 def analyse_loop(params, scenario, controller: str = "pdtrc", plant: str = "reduced", *,
                  break_signal: str = "tau", t: float = 0.2, freq=None,
                  applied_torque: str = "plant", nominal=None) -> LoopAnalysis:
@@ -309,22 +351,9 @@ def analyse_loop(params, scenario, controller: str = "pdtrc", plant: str = "redu
     else:
         response_model = cl_model
     freq = default_frequencies(loop_model.dt) if freq is None else np.asarray(freq, float)
-    L = loop_model.frequency_response(freq)
-    S = 1.0 / (1.0 + L)
-    T = L / (1.0 + L)
-    dF = response_model.frequency_response(freq, "d", "force_error")
-    dv = response_model.frequency_response(freq, "d", "velocity_error")
-    pF = pm.frequency_response(freq, "d", "force_error")
-    m = margins(freq, loop_model)
-    g_cl = response_model.transfer("force_error", "d")
-    g_ol = pm.transfer("force_error", "d")
-    rej = crossing_from_below(freq, lambda w: g_cl(w) / g_ol(w))
-    return LoopAnalysis(controller=controller, plant=plant, break_signal=break_signal,
-                        freq=freq, L=L, S=S, T=T, d_to_force_error=dF, d_to_velocity_error=dv,
-                        plant_d_to_force_error=pF, margins=m, rejection_bandwidth_rad_s=rej,
-                        loop_model=loop_model, closed_model=cl_model, plant_model=pm,
-                        operating_time=float(t), notes=list(loop_model.notes),
-                        response_model=response_model)
+    return loop_analysis(controller, plant, break_signal, freq, loop_model, cl_model, pm,
+                         disturbance="d", velocity_output="velocity_error",
+                         operating_time=t, response_model=response_model)
 
 
 # --------------------------------------------------------------------------------------

@@ -52,12 +52,12 @@ import dataclasses
 
 import numpy as np
 
-from sgo_drake.analysis.frequency import (LoopAnalysis, crossing_from_below,
-                                          default_frequencies, margins)
+from sgo_drake.analysis.frequency import (LoopAnalysis, default_frequencies,
+                                          loop_analysis)
 from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, LinearModel,
                                        NoEquilibriumError, noise_free_params,
                                        check_linearizable, continuous_states_by_path,
-                                       eval_port, linearize, linearize_plant,
+                                       eval_port, linearize_plant, linearize_rebuilt,
                                        loop_transfer_from, snapshot, trim)
 from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LANDING_TAP_POINTS, PAM_LAWS,
                                         build_landing, landing_rest_state)
@@ -80,9 +80,6 @@ LANDING_DIAGRAMS = ("landing", "mission")
 #: law, not differentiable at s2 = 0): 1 cm/s, small against the touchdown speeds
 #: (0.5 to 1.4 m/s); the sliding pole k then is 38.1 1/s with the default gains.
 DEFAULT_PAM_BOUNDARY_LAYER = 0.01
-
-#: Below this |L| everywhere on the grid, a loop transfer is zero to rounding.
-ZERO_LOOP_GAIN = 1e-9
 
 #: Closed-loop signals of the landing phase in :func:`analyse_phase_loop`.
 LANDING_CLOSED_INPUTS = ("tau_in", "u_in", "d", "d_load")
@@ -223,15 +220,10 @@ def _linearize_at(rest_or_snapshot, params, scenario, controller, pam_law, input
         params, scenario, controller, pam_law, inputs=inputs, outputs=outputs,
         break_signal=break_signal, nominal=nominal, boundary_layer=boundary_layer,
         diagram=diagram, fixed_phase=fixed_phase)
-    ctx = loop.create_context()
-    src_loop.transfer_state(src_ctx, loop, ctx)
-    u0 = np.zeros(len(inputs))
-    if break_signal is not None:
-        u0[inputs.index(break_signal)] = values[_BREAK_VALUE[break_signal]]
-    loop.taps.fix(loop.diagram, ctx, u0)
-    model = linearize(loop.diagram, ctx, "u" if inputs else None, "y" if outputs else None,
-                      allow_non_equilibrium=allow, input_names=inputs,
-                      output_names=loop.taps.output_names, guarded=bool(outputs))
+    model, _ = linearize_rebuilt(
+        src_loop, src_ctx, loop,
+        None if break_signal is None else values[_BREAK_VALUE[break_signal]],
+        allow_non_equilibrium=allow)
     model.notes = model.notes + extra_notes + (
         [f"loop broken at {break_signal!r}"] if break_signal else [])
     return model
@@ -328,26 +320,6 @@ def analyse_phase_loop(params: SgoParams, scenario, controller: str = "pdtrc",
                             state=state, tau=values["tau"], pressure=values["u_command"],
                             t=ctx.get_time())
     freq = default_frequencies() if freq is None else np.asarray(freq, float)
-    L = loop_model.frequency_response(freq)
-    peak = float(np.max(np.abs(L)))
-    if peak < ZERO_LOOP_GAIN:  # rounding: no feedback passes this signal
-        said = (f"|L| <= {peak:.3g} over the frequency range: no feedback passes "
-                f"{break_signal!r} (its uses cancel), L = 0")
-        loop_model = LinearModel(loop_model.A, loop_model.B, 0.0 * loop_model.C,
-                                 0.0 * loop_model.D, loop_model.state_names, [break_signal],
-                                 ["L"], loop_model.dt, [*loop_model.notes, said],
-                                 loop_model.operating_point)
-        L = np.zeros_like(L)
-    g_cl = closed.transfer("force_error", dist)
-    g_ol = plant.transfer("force_error", dist)
-    rej = crossing_from_below(freq, lambda w: g_cl(w) / g_ol(w))
-    return LoopAnalysis(
-        controller=controller, plant="full", break_signal=break_signal, freq=freq, L=L,
-        S=1.0 / (1.0 + L), T=L / (1.0 + L),
-        d_to_force_error=closed.frequency_response(freq, dist, "force_error"),
-        d_to_velocity_error=closed.frequency_response(freq, dist, velocity),
-        plant_d_to_force_error=plant.frequency_response(freq, dist, "force_error"),
-        margins=margins(freq, loop_model), rejection_bandwidth_rad_s=rej,
-        loop_model=loop_model, closed_model=closed, plant_model=plant,
-        operating_time=float(ctx.get_time()), notes=list(loop_model.notes),
-        response_model=closed, disturbance=dist)
+    return loop_analysis(controller, "full", break_signal, freq, loop_model, closed, plant,
+                         disturbance=dist, velocity_output=velocity,
+                         operating_time=ctx.get_time())

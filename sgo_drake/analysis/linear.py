@@ -101,7 +101,8 @@ __all__ = [
     "NotAnEquilibriumError", "SampledDataModel", "analysis_loop", "check_linearizable",
     "close_loop", "closed_loop_signals", "continuous_state_names",
     "continuous_states_by_path", "discretize_zoh", "eval_port", "linearize",
-    "linearize_closed_loop", "linearize_plant", "loop_transfer_from", "loop_transfer_model",
+    "linearize_closed_loop", "linearize_plant", "linearize_rebuilt", "loop_transfer_from",
+    "loop_transfer_model",
     "noise_free_params", "ofmpc_linear_model", "ofmpc_sampled_data_model", "plant_value",
     "snapshot", "snapshot_time", "trim"]
 
@@ -225,6 +226,29 @@ def _smoothing_notes(loop, ctx) -> list:
     return notes
 
 
+def linearize_rebuilt(src_loop, src_context, tapped, break_value: float | None = None, *,
+                      allow_non_equilibrium: bool = False,
+                      equilibrium_tolerance: float = 1e-6):
+    """The one linearisation driver of every phase: ``tapped`` (``src_loop`` rebuilt with
+    taps, :meth:`~sgo_drake.diagrams.loop.ClosedLoop.rebuild`) linearised between its
+    ``u`` and ``y`` at the state of ``src_context``, the cut signal (if the taps break the
+    loop) held at ``break_value``. Returns (model, the tapped loop's context)."""
+    ctx = tapped.create_context()
+    src_loop.transfer_state(src_context, tapped, ctx)
+    taps = tapped.taps
+    u0 = np.zeros(len(taps.inputs))
+    if taps.break_signal is not None:
+        u0[taps.inputs.index(taps.break_signal)] = break_value
+    taps.fix(tapped.diagram, ctx, u0)
+    check_linearizable(tapped.diagram, ctx)
+    model = linearize(tapped.diagram, ctx, "u" if taps.inputs else None,
+                      "y" if taps.outputs else None,
+                      allow_non_equilibrium=allow_non_equilibrium,
+                      equilibrium_tolerance=equilibrium_tolerance, input_names=taps.inputs,
+                      output_names=taps.output_names, guarded=bool(taps.outputs))
+    return model, ctx
+
+
 def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("force_error",),
                           *, t: float | None = None, break_signal: str | None = None,
                           applied_torque: str = "plant", allow_non_equilibrium: bool = False,
@@ -268,18 +292,11 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
     if break_signal is not None and break_signal not in inputs:
         inputs = inputs + [break_signal]
     loop = analysis_loop(closed_loop, inputs, outputs, break_signal, applied_torque)
-    ctx = loop.diagram.CreateDefaultContext()
-    closed_loop.transfer_state(context, loop, ctx)
-    u0 = np.zeros(len(inputs))
-    if break_signal is not None:
-        u0[inputs.index(break_signal)] = plant_value(closed_loop, context, break_signal)
-    loop.taps.fix(loop.diagram, ctx, u0)
-    check_linearizable(loop.diagram, ctx)
-    allow = allow_non_equilibrium or snap_t is not None
-    model = linearize(loop.diagram, ctx, "u" if inputs else None, "y" if outputs else None,
-                      allow_non_equilibrium=allow, equilibrium_tolerance=equilibrium_tolerance,
-                      input_names=inputs, output_names=loop.taps.output_names,
-                      guarded=bool(outputs))
+    model, ctx = linearize_rebuilt(
+        closed_loop, context, loop,
+        None if break_signal is None else plant_value(closed_loop, context, break_signal),
+        allow_non_equilibrium=allow_non_equilibrium or snap_t is not None,
+        equilibrium_tolerance=equilibrium_tolerance)
     model.notes = (model.notes + loop.notes + _smoothing_notes(loop, ctx)
                    + ([f"snapshot of the trajectory at t = {snap_t:g} s"]
                       if snap_t is not None else [])

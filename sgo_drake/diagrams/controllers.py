@@ -19,23 +19,31 @@ from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_
 register_descent_controller = DESCENT_CONTROLLERS.register
 
 
-def add_pdt_observer(ci: ControllerInputs, form: str = "descent"):
-    """The PdT disturbance observer (eq. 15) wired to the measurements.
+def add_observer(builder, params, measured: dict, sample_period: float,
+                 form: str = "descent", name: str = "pdt_observer"):
+    """The PdT disturbance observer (eq. 15) in ``form`` (``descent``, or ``load_cell``:
+    it also reads the measured ``F_p``) wired to the measurements; its ``tau_applied``
+    input is left for the builder (the applied torque). The one place an observer is
+    wired, for both phases.
 
-    Raises ValueError if ``ci.sample_period`` (``sensors.sample_period``) is past the
-    sampled observer's stability bound (:func:`~sgo_drake.systems.pdt_observer.
+    Raises ValueError if ``sample_period`` (``sensors.sample_period``) is past the sampled
+    observer's stability bound (:func:`~sgo_drake.systems.pdt_observer.
     check_sample_period`).
     """
-    check_sample_period(ci.params.observer, ci.sample_period)
-    b = ci.builder
-    observer = b.AddNamedSystem(
-        "pdt_observer", PdTDisturbanceObserver(ci.params.rig, ci.params.observer, form=form,
-                                               sample_period=ci.sample_period))
-    b.Connect(ci.measured["omega"], observer.GetInputPort("omega"))
-    b.Connect(ci.measured["omega_dot"], observer.GetInputPort("omega_dot"))
+    check_sample_period(params.observer, sample_period)
+    observer = builder.AddNamedSystem(
+        name, PdTDisturbanceObserver(params.rig, params.observer, form=form,
+                                     sample_period=sample_period))
+    builder.Connect(measured["omega"], observer.GetInputPort("omega"))
+    builder.Connect(measured["omega_dot"], observer.GetInputPort("omega_dot"))
     if form == "load_cell":
-        b.Connect(ci.measured["F_p"], observer.GetInputPort("cable_force"))
+        builder.Connect(measured["F_p"], observer.GetInputPort("cable_force"))
     return observer
+
+
+def add_pdt_observer(ci: ControllerInputs, form: str = "descent"):
+    """:func:`add_observer` for a descent controller's inputs ``ci``."""
+    return add_observer(ci.builder, ci.params, ci.measured, ci.sample_period, form)
 
 
 def add_pdtrc_with_observer(ci: ControllerInputs, observer) -> ControllerPorts:

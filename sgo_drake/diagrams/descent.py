@@ -21,7 +21,7 @@ from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
-from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_rig_inputs, add_torque_path,
+from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_rig_inputs, add_torque_to_rig,
                                        check_builder_args, check_not_resting)
 from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
@@ -88,11 +88,8 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     ports = DESCENT_CONTROLLERS[controller](ci)
     systems.update(ports.systems)
     hold = 0.0 if ports.holds_output else period
-    tau_controller = add_torque_path(builder, params, ports.tau_command, hold, systems)
-    tau = taps.route("tau", tau_controller, "tau_in")
-    builder.Connect(tau, ph.inputs["tau"])
-    for port in ports.tau_applied_inputs:
-        builder.Connect(taps.applied(tau, tau_controller), port)
+    tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, systems, taps,
+                            ports.tau_applied_inputs)
 
     signals = SignalSet()
     for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g"):

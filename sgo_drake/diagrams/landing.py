@@ -22,7 +22,7 @@ The controller is looked up by name in ``LANDING_CONTROLLERS``
   ``params.landing_ffpid`` (``LandingFfPidParams()`` until then).
 
 Torque saturation and the zero-order hold (``sensors.sample_period > 0``) are the shared
-wiring's (:func:`~sgo_drake.diagrams.wiring.add_torque_path`); the pressure is clipped
+wiring's (:func:`~sgo_drake.diagrams.wiring.add_torque_to_rig`); the pressure is clipped
 by each PAM law and held like the torque (:func:`~sgo_drake.diagrams.wiring.add_hold`).
 
 The same adders serve :func:`sgo_drake.diagrams.mission.build_mission`, which routes
@@ -38,13 +38,15 @@ from dataclasses import dataclass, field
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from sgo_drake.diagrams.controllers import add_observer
 from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.registry import LANDING_CONTROLLERS
 from sgo_drake.diagrams.plant import PlantState, add_plant
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
-                                       add_rig_inputs, add_torque_path, check_builder_args,
+                                       add_pressure_to_rig, add_rig_inputs,
+                                       add_torque_to_rig, check_builder_args,
                                        check_full_plant, log_measured_signals,
                                        log_plant_signals)
 from sgo_drake.params import check_choice, LandingFfPidParams, LandingOfMpcParams
@@ -55,7 +57,6 @@ from sgo_drake.systems.landing_pid_controller import LandingPidController
 from sgo_drake.systems.pdt_landing_pam_controller import (ForceTrackingPamController,
                                                           PdTLandingPamController, static_sag)
 from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance
-from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_period
 
 #: PAM laws of the ``pdtrc`` landing controller.
 PAM_LAWS = ("pdt", "force_tracking", "constant")
@@ -125,14 +126,7 @@ def add_load_cell_observer(builder, params: SgoParams, measured: dict, sample_pe
     observer's stability bound.
     """
     expect_instance("add_load_cell_observer", "params", params, SgoParams)
-    check_sample_period(params.observer, sample_period)
-    observer = builder.AddNamedSystem(
-        name, PdTDisturbanceObserver(params.rig, params.observer, form="load_cell",
-                                     sample_period=sample_period))
-    builder.Connect(measured["omega"], observer.GetInputPort("omega"))
-    builder.Connect(measured["omega_dot"], observer.GetInputPort("omega_dot"))
-    builder.Connect(measured["F_p"], observer.GetInputPort("cable_force"))
-    return observer
+    return add_observer(builder, params, measured, sample_period, "load_cell", name)
 
 
 def _connect_states(builder, measured: dict, system) -> None:
@@ -389,17 +383,11 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     systems.update(ports.systems)
     initializers.extend(ports.initializers)
     hold = 0.0 if ports.holds_output else period
-    tau_controller = add_torque_path(builder, params, ports.tau_command, hold, systems)
-    tau = taps.route("tau", tau_controller, "tau_in")
-    builder.Connect(tau, ph.inputs["tau"])
-    for port in ports.tau_applied_inputs:
-        builder.Connect(taps.applied(tau, tau_controller), port)
+    tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, systems, taps,
+                            ports.tau_applied_inputs)
     pressure = add_hold(builder, ports.pressure_command, hold, op.u0, "pressure_hold",
                         systems, initializers)
-    pressure = taps.route("pressure", pressure, "u_in")
-    builder.Connect(pressure, ph.inputs["pressure_command"])
-    for port in ports.pressure_applied_inputs:
-        builder.Connect(pressure, port)
+    pressure = add_pressure_to_rig(builder, ph, pressure, taps, ports.pressure_applied_inputs)
 
     phase = builder.AddNamedSystem("phase", ConstantVectorSource([1.0]))
     for port in ports.phase_inputs:

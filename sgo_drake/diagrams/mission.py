@@ -44,7 +44,8 @@ from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
-                                       add_rig_inputs, add_torque_path, check_builder_args,
+                                       add_pressure_to_rig, add_rig_inputs,
+                                       add_torque_to_rig, check_builder_args,
                                        check_full_plant, check_not_resting,
                                        log_measured_signals, log_plant_signals)
 from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
@@ -190,15 +191,10 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     builder.Connect(pressure_u0.get_output_port(), sup.GetInputPort("pressure_descent"))
     builder.Connect(u_landing, sup.GetInputPort("pressure_landing"))
     tau_command = sup.GetOutputPort("tau")
-    tau_controller = add_torque_path(builder, params, tau_command, 0.0, systems)  # saturation
-    tau = taps.route("tau", tau_controller, "tau_in")
-    builder.Connect(tau, ph.inputs["tau"])
-    for port in tau_applied_inputs:
-        builder.Connect(taps.applied(tau, tau_controller), port)
-    pressure = taps.route("pressure", sup.GetOutputPort("pressure_command"), "u_in")
-    builder.Connect(pressure, ph.inputs["pressure_command"])
-    for port in landing.pressure_applied_inputs:
-        builder.Connect(pressure, port)
+    tau = add_torque_to_rig(builder, params, ph, tau_command, 0.0, systems, taps,  # saturation
+                            tau_applied_inputs)
+    pressure = add_pressure_to_rig(builder, ph, sup.GetOutputPort("pressure_command"), taps,
+                                   landing.pressure_applied_inputs)
     for port in landing.phase_inputs:  # e.g. the OF-MPC solves its QP after touchdown only
         builder.Connect(sup.GetOutputPort("phase"), port)
 

@@ -7,8 +7,10 @@ the sensors                :func:`add_sensors` (noise, the tap on the measured s
                            filtered acceleration)
 the rig's inputs           :func:`add_rig_inputs` (disturbances into the rig through their
                            taps, the measurements, the load-cell tap)
-the torque path            :func:`add_torque_path` (saturation, zero-order hold)
-the PAM (pressure) path    :func:`add_hold` (the held pressure command)
+the torque path            :func:`add_torque_to_rig` (:func:`add_torque_path`:
+                           saturation, zero-order hold; the tap; the applied-torque inputs)
+the PAM (pressure) path    :func:`add_hold` (the held pressure command) and
+                           :func:`add_pressure_to_rig` (the tap, the applied-pressure inputs)
 =========================  ==============================================================
 
 The plant itself is :func:`sgo_drake.diagrams.plant.add_plant`; the controllers are
@@ -124,6 +126,32 @@ def add_torque_path(builder, params: SgoParams, tau_command, period: float, syst
         tau = zoh.get_output_port()
         systems["torque_hold"] = zoh
     return tau
+
+
+def add_torque_to_rig(builder, params: SgoParams, ph: PlantHandles, tau_command,
+                      period: float, systems: dict, taps, applied_inputs) -> object:
+    """The torque path into the rig: :func:`add_torque_path`, the tap point ``tau``
+    (injection ``tau_in``), the rig's ``tau`` input, and every ``tau_applied`` input of
+    ``applied_inputs`` on the side the taps name (the rig's by default). Returns the
+    torque at the rig."""
+    tau_controller = add_torque_path(builder, params, tau_command, period, systems)
+    tau = taps.route("tau", tau_controller, "tau_in")
+    builder.Connect(tau, ph.inputs["tau"])
+    for port in applied_inputs:
+        builder.Connect(taps.applied(tau, tau_controller), port)
+    return tau
+
+
+def add_pressure_to_rig(builder, ph: PlantHandles, pressure_command, taps,
+                        applied_inputs) -> object:
+    """The PAM path into the rig: the (held) pressure command through the tap point
+    ``pressure`` (injection ``u_in``) into the rig's ``pressure_command`` input and every
+    ``pressure_applied`` input of ``applied_inputs``. Returns the pressure at the rig."""
+    pressure = taps.route("pressure", pressure_command, "u_in")
+    builder.Connect(pressure, ph.inputs["pressure_command"])
+    for port in applied_inputs:
+        builder.Connect(pressure, port)
+    return pressure
 
 
 def add_hold(builder, port, period: float, initial: float, name: str, systems: dict,
