@@ -80,9 +80,11 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.systems.primitives import RandomSource
 
 from sgo_drake.diagrams.taps import APPLIED_TORQUE_SIDES, Taps
 from sgo_drake.params import check_choice, SgoParams
+from sgo_drake.systems.of_mpc_controller import OutputFeedbackMpcController
 
 # the parts, each in its own module; re-exported so that one import gives the analysis API
 from sgo_drake.analysis.linear_model import (  # noqa: F401
@@ -281,13 +283,13 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
     controller = closed_loop.controller
     if controller == "ofmpc":
         check_linearizable(closed_loop.diagram, context,
-                           ignore=("OutputFeedbackMpcController", "RandomSource"))
+                           ignore=(OutputFeedbackMpcController, RandomSource))
         return ofmpc_linear_model(closed_loop.params, closed_loop.scenario,
                                   closed_loop.plant.variant, nominal=closed_loop.nominal,
                                   inputs=inputs, outputs=outputs, break_signal=break_signal,
                                   applied_torque=applied_torque, closed_loop=closed_loop,
                                   context=context)
-    check_linearizable(closed_loop.diagram, context, ignore=("RandomSource",))
+    check_linearizable(closed_loop.diagram, context, ignore=(RandomSource,))
     inputs, outputs = list(inputs), list(outputs)
     if break_signal is not None and break_signal not in inputs:
         inputs = inputs + [break_signal]

@@ -18,7 +18,8 @@ import scipy.optimize
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import (Diagram, InputPortIndex, InputPortSelection,
                                        OutputPortIndex, OutputPortSelection)
-from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
+from pydrake.systems.primitives import (FirstOrderTaylorApproximation, Linearize, RandomSource,
+                                        ZeroOrderHold_)
 
 from sgo_drake.analysis.linear_model import (DiscreteStateError, LinearizationError,
                                              LinearModel, NoEquilibriumError,
@@ -55,10 +56,6 @@ def leaf_contexts(system, context, prefix=""):
                 yield name, sub, sub_ctx
     else:
         yield prefix or system.get_name(), system, context
-
-
-def _class_key(system) -> str:
-    return type(system).__name__.split("_\U0001d4e3")[0].split("_[")[0]
 
 
 def continuous_state_names(system) -> list:
@@ -108,30 +105,39 @@ def _short_paths(paths: list) -> dict:
     return out
 
 
-_SAMPLED_HINT = ("linearise the sampled controller's continuous counterpart "
-                 "(params.sensors.sample_period = 0: continuous observer, no torque hold)")
+def _instantiations(template) -> tuple:
+    """Every scalar-type class of a pydrake template (float, AutoDiffXd, Expression)."""
+    return tuple(template[params] for params in template.param_list)
 
-#: Hints of :func:`check_linearizable`, by class of the system holding the state.
-_STATE_HINTS = {
-    "PhaseSupervisor": "fix the phase on an input: PhaseSupervisor(mode='input') with "
-                       "phase_command fixed, and linearise each phase separately",
-    "ZeroOrderHold": _SAMPLED_HINT,
-    "PdTDisturbanceObserver": _SAMPLED_HINT,
-    "OutputFeedbackMpcController": "the OF-MPC is a discrete-time controller: use "
-                                   "ofmpc_linear_model(...) (its unconstrained law, a "
-                                   "discrete LinearModel at dt = h); linearize_closed_loop "
-                                   "does so for controller 'ofmpc'",
-    "RandomSource": "measurement noise: set params.sensors.*_noise_std = 0 (noise does not "
-                    "change a linearisation)",
-}
+
+SAMPLED_HINT = ("linearise the sampled controller's continuous counterpart "
+                "(params.sensors.sample_period = 0: continuous observer, no torque hold)")
+
+#: Hints for the state of Drake's own systems (ours declare ``linearization_hint``).
+_DRAKE_HINTS = (
+    (_instantiations(ZeroOrderHold_), SAMPLED_HINT),
+    ((RandomSource,), "measurement noise: set params.sensors.*_noise_std = 0 (noise does "
+                      "not change a linearisation)"),
+)
+
+
+def _hint(leaf):
+    """What to do about the discrete or abstract state ``leaf`` holds, or None."""
+    hint = getattr(leaf, "linearization_hint", None)
+    if hint is not None:
+        return hint
+    for classes, text in _DRAKE_HINTS:
+        if isinstance(leaf, classes):
+            return text
+    return None
 
 
 def _state_holders(system, context, ignore=()):
     holders = []
     for path, leaf, sub in leaf_contexts(system, context):
         nd, na = sub.num_discrete_state_groups(), sub.num_abstract_states()
-        if (nd or na) and _class_key(leaf) not in ignore:
-            holders.append((path, _class_key(leaf), nd, na))
+        if (nd or na) and not isinstance(leaf, tuple(ignore)):
+            holders.append((path, leaf, nd, na))
     return holders
 
 
@@ -140,18 +146,18 @@ def check_linearizable(system, context, ignore=()) -> None:
 
     Drake's ``Linearize`` refuses such a system, and pydrake reports that as
     ``SystemExit`` (which ``except Exception`` does not catch); this check comes first.
-    ``ignore``: class names whose state is known to be irrelevant to the caller.
+    ``ignore``: classes whose state is known to be irrelevant to the caller.
     """
     if context.num_discrete_state_groups() == 0 and context.num_abstract_states() == 0:
         return
     holders = _state_holders(system, context, ignore)
     if not holders:
         return
-    parts = [f"{path} ({cls}: {nd} discrete group(s), {na} abstract)"
-             for path, cls, nd, na in holders]
+    parts = [f"{path} ({leaf.GetSystemType()}: {nd} discrete group(s), {na} abstract)"
+             for path, leaf, nd, na in holders]
     hints = []
-    for _, cls, _, _ in holders:
-        hint = _STATE_HINTS.get(cls)
+    for _, leaf, _, _ in holders:
+        hint = _hint(leaf)
         if hint and hint not in hints:
             hints.append(hint)
     generic = ("Drake linearises continuous-time systems only: fix the phase on an input "
@@ -182,11 +188,13 @@ def _not_equilibrium_message(names, xdot, tol, has_reference):
 
 
 def _has_reference(system) -> bool:
+    from sgo_drake.systems.descent_reference import DescentReference_
+
+    references = _instantiations(DescentReference_)
     if not isinstance(system, Diagram):
-        return _class_key(system) == "DescentReference"
+        return isinstance(system, references)
     ctx = system.CreateDefaultContext()
-    return any(_class_key(leaf) == "DescentReference" for _, leaf, _ in
-               leaf_contexts(system, ctx))
+    return any(isinstance(leaf, references) for _, leaf, _ in leaf_contexts(system, ctx))
 
 
 # --------------------------------------------------------------------------------------

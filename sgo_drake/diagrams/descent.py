@@ -127,4 +127,5 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                       initial_state=initial, systems=systems, nominal=nominal,
                       taps=None if taps is NO_TAPS else taps,
                       input_values=taps.initializers(diagram), builder=build_descent,
-                      build_args=build_args)
+                      build_args=build_args, operating_point=operating_point(nominal, a_r),
+                      tap_points=dict(DESCENT_TAP_POINTS))

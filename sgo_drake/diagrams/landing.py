@@ -418,4 +418,5 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                       systems=systems, phase="landing", initializers=initializers,
                       taps=None if taps is NO_TAPS else taps, nominal=nominal,
                       input_values=taps.initializers(diagram), builder=build_landing,
-                      build_args=build_args)
+                      build_args=build_args, operating_point=op_nominal,
+                      tap_points=dict(LANDING_TAP_POINTS))

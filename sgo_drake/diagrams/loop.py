@@ -49,6 +49,11 @@ class ClosedLoop:
     build_args: dict = field(default_factory=dict)
     #: what an analysis changed from the requested build (noise left out, laws smoothed)
     notes: list = field(default_factory=list)
+    #: the controllers' PAM operating point of the gravity target (``F_s``, ``u0``, ...:
+    #: :func:`~sgo_drake.params.operating_point` of ``nominal``)
+    operating_point: object = None
+    #: the builder's analysis tap points: point -> the name of its injection
+    tap_points: dict = field(default_factory=dict)
 
     @property
     def units(self) -> dict:

@@ -37,7 +37,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
                                             add_pdtrc_with_observer)
-from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, PAM_LAWS,
+from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LANDING_TAP_POINTS, PAM_LAWS,
                                         LandingControllerInputs, add_load_cell_observer)
 from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
@@ -239,7 +239,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                       systems=systems, phase="mission", initializers=initializers,
                       taps=None if taps is NO_TAPS else taps, nominal=nominal,
                       input_values=input_values, builder=build_mission,
-                      build_args=build_args)
+                      build_args=build_args, operating_point=op_nominal,
+                      tap_points=dict(LANDING_TAP_POINTS))
 
 
 def touchdown_time(closed_loop, root_context):

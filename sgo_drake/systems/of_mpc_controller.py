@@ -319,6 +319,12 @@ class OutputFeedbackMpcController(MpcLeafSystem):
     State: group 0 ``[omega_hat, d_hat, tau]``; group 1 :data:`STAT_NAMES`.
     """
 
+    #: what to do when Linearize meets this system's discrete state
+    linearization_hint = ("the OF-MPC is a discrete-time controller: use "
+                          "ofmpc_linear_model(...) (its unconstrained law, a discrete "
+                          "LinearModel at dt = h); linearize_closed_loop does so for "
+                          "controller 'ofmpc'")
+
     def __init__(self, rig: RigParams = RigParams(), mpc: OfMpcParams = OfMpcParams(),
                  limits: ActuatorLimits = ActuatorLimits(), initial_omega: float = 0.0,
                  initial_torque: float | None = None,

@@ -77,6 +77,11 @@ def PdTDisturbanceObserver_(T):
             d_ap (N m): apparent disturbance (direct feedthrough of the inputs).
         """
 
+        #: what to do when Linearize meets this system's discrete state
+        linearization_hint = ("linearise the sampled controller's continuous counterpart "
+                              "(params.sensors.sample_period = 0: continuous observer, no "
+                              "torque hold)")
+
         #: names of the continuous states, in order (the estimate, continuous form)
         state_names = ("d_hat",)
 

@@ -84,6 +84,10 @@ def PhaseSupervisor_(T):
                 phase_command in ``input`` mode).
         """
 
+        #: what to do when Linearize meets this system's discrete state
+        linearization_hint = ("fix the phase on an input: PhaseSupervisor(mode='input') with "
+                              "phase_command fixed, and linearise each phase separately")
+
         def _construct(self, mode: str = "witness", converter=None):
             LeafSystem_[T].__init__(self, converter=converter)
             if mode not in PHASE_SUPERVISOR_MODES:

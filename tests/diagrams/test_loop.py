@@ -108,3 +108,22 @@ def test_fix_inputs_false_leaves_the_taps_input_to_an_outer_diagram(setup):
     assert not loop.diagram.GetInputPort("u").HasValue(ctx)
     loop.initialize(ctx)
     assert list(loop.diagram.GetInputPort("u").Eval(ctx)) == [0.0]
+
+
+@pytest.mark.parametrize("phase", ["descent", "landing", "mission"])
+def test_a_loop_records_its_operating_point_and_tap_points(setup, phase):
+    from sgo_drake.diagrams.mission import build_mission
+    from sgo_drake.params import operating_point
+
+    params, moon = setup
+    other = dataclasses.replace(params, rig=dataclasses.replace(params.rig, m_l=50.0))
+    build = {"descent": build_descent, "landing": build_landing, "mission": build_mission}[phase]
+    plant = "reduced" if phase == "descent" else "full"
+    loop = build(params, moon, "pdtrc", plant, nominal=other)
+    assert loop.operating_point == operating_point(other, moon.a_r)  # the controllers' model
+    assert loop.operating_point != operating_point(params, moon.a_r)
+    taps = Taps(inputs=tuple(loop.tap_points.values()), outputs=("force_error",))
+    tapped = loop.rebuild(taps=taps)
+    assert sorted(taps.offered) == sorted(loop.tap_points.values())
+    assert sorted(set(taps.points)) == sorted(loop.tap_points)
+    assert tapped.diagram.GetInputPort("u").size() == len(loop.tap_points)
