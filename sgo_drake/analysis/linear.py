@@ -279,7 +279,7 @@ def linearize_closed_loop(closed_loop, context=None, inputs=("d",), outputs=("fo
                          "(the snapshot time)")
     if t is not None:
         context = snapshot(closed_loop, t)
-    snap_t = snapshot_time(context)
+    snap_t = snapshot_time(closed_loop, context)
     controller = closed_loop.controller
     if controller == "ofmpc":
         check_linearizable(closed_loop.diagram, context,

@@ -11,7 +11,6 @@ descent analysis built on them is :mod:`sgo_drake.analysis.linear`.
 from __future__ import annotations
 
 import math
-import weakref
 
 import numpy as np
 import scipy.optimize
@@ -200,16 +199,13 @@ def _has_reference(system) -> bool:
 # --------------------------------------------------------------------------------------
 # Operating points.
 
-_SNAPSHOT_TIMES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def snapshot(closed_loop, t: float, config=None):
     """The context of ``closed_loop`` after simulating from its initial state to ``t``.
 
     The descent is linearised along its trajectory at this context. ``config`` (a
     ``SimulatorConfig``) defaults to the scenario's. The context is a clone owned by the
-    caller; :func:`linearize_closed_loop` recognises it as a snapshot (no equilibrium
-    needed).
+    caller; the loop records it (``closed_loop.snapshot_times``), so that
+    :func:`linearize_closed_loop` recognises it as a snapshot (no equilibrium needed).
     """
     if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
         raise ValueError(f"snapshot t = {t!r} is invalid: allowed range is [0, inf) s")
@@ -226,15 +222,16 @@ def snapshot(closed_loop, t: float, config=None):
         simulator.Initialize()
         simulator.AdvanceTo(float(t))
         context = simulator.get_context().Clone()
-    _SNAPSHOT_TIMES[context] = float(t)
+    closed_loop.snapshot_times[context] = float(t)
     return context
 
 
-def snapshot_time(context):
-    """The time ``t`` if ``context`` came from :func:`snapshot`, else None."""
+def snapshot_time(closed_loop, context):
+    """The time ``t`` if ``context`` came from :func:`snapshot` of ``closed_loop``, else
+    None."""
     try:
-        return _SNAPSHOT_TIMES.get(context)
-    except TypeError:
+        return closed_loop.snapshot_times.get(context)
+    except TypeError:  # not weak-referenceable: not a snapshot
         return None
 
 

@@ -132,7 +132,7 @@ def _ofmpc_parts(params, scenario, plant, nominal, inputs, outputs, break_signal
         t0 = float(context.get_time())
         state = continuous_states_by_path(closed_loop.diagram, context)
         tau0 = plant_value(closed_loop, context, "tau")
-        snap = snapshot_time(context)
+        snap = snapshot_time(closed_loop, context)
         if snap is not None:
             notes.append(f"plant linearised at the snapshot of the trajectory at t = {snap:g} s")
     pc = linearize_plant(params, scenario, plant, plant_outputs, state=state, tau=tau0, t=t0)

@@ -10,6 +10,7 @@ the arguments it was called with, so analysis asks for the *same* loop with anal
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -54,6 +55,10 @@ class ClosedLoop:
     operating_point: object = None
     #: the builder's analysis tap points: point -> the name of its injection
     tap_points: dict = field(default_factory=dict)
+    #: contexts made by ``analysis.snapshot`` of this loop -> their time (weak keys: a
+    #: context forgotten by its user is forgotten here)
+    snapshot_times: weakref.WeakKeyDictionary = field(
+        default_factory=weakref.WeakKeyDictionary, repr=False, compare=False)
 
     @property
     def units(self) -> dict:
