@@ -6,8 +6,10 @@ quantities (J, J_L, M, F_s, u0, K_a, K_b, K_c) are computed by properties and
 :func:`operating_point`, never typed in.
 
 All parameter classes are frozen dataclasses validated in ``__post_init__``: a bad value
-raises ``ValueError`` naming the field, the value and the allowed range. YAML goes through
-Drake's typed loader (:func:`load_yaml`, :func:`save_yaml`).
+raises ``ValueError`` naming the field, the value and the allowed range. YAML in and out
+(:func:`load_yaml`, :func:`dump_yaml`) is one small converter between these dataclasses and
+plain YAML data: the text is bounded and parsed, every key and scalar checked against the
+field types, then the frozen dataclasses are built again (so their validation runs).
 """
 
 from __future__ import annotations
@@ -819,7 +821,7 @@ def operating_point(params: SgoParams, a_r: float) -> OperatingPoint:
 
 
 # --------------------------------------------------------------------------------------
-# YAML in and out, through Drake's typed loader.
+# YAML in and out: plain YAML data <-> the frozen dataclasses, checked on the way in.
 
 
 def _is_dataclass_type(tp) -> bool:
@@ -842,12 +844,12 @@ _NUMBER_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
 def _check_yaml_scalar(where: str, value, expected) -> None:
-    """Raise ValueError naming ``where`` unless Drake's loader reads ``value`` faithfully
-    as ``expected`` (float, int, bool or str).
+    """Raise ValueError naming ``where`` unless ``value`` reads faithfully as ``expected``
+    (float, int, bool or str; :func:`_scalar` converts it).
 
     A float field also takes a string that looks like a number and parses to a finite
-    float (Drake's loader converts it with ``float()``); an int field takes an integral
-    float (``3.0``; Drake stores 3). Non-finite numbers (``.inf``, ``'1e400'``, ``'nan'``)
+    float (YAML 1.1 reads ``1e-05`` as a string; converted with ``float()``); an int field
+    takes an integral float (``3.0`` is stored as 3). Non-finite numbers (``.inf``, ``'1e400'``, ``'nan'``)
     are refused: every float parameter must be finite.
     """
     name = expected.__name__
@@ -878,8 +880,8 @@ def _check_yaml_scalar(where: str, value, expected) -> None:
 
 
 def _check_keys(cls, data, path: str) -> None:
-    """Reject unknown keys and values of the wrong type with their full path, before
-    Drake's loader sees them."""
+    """Reject unknown keys and values of the wrong type with their full path, before any
+    dataclass is built."""
     if data is None:
         return
     if not isinstance(data, dict):
@@ -912,54 +914,50 @@ def _check_keys(cls, data, path: str) -> None:
                     _check_yaml_scalar(f"{where}.{sub}", sub_value, types[sub])
 
 
-_MUTABLE_TWINS: dict = {}
+def _to_plain(obj):
+    """``obj`` (a parameter dataclass, a SimulatorConfig or a scalar) as plain YAML data:
+    mappings in field order."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, SimulatorConfig):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in SimulatorConfig.__fields__}
+    return obj
 
 
-def _mutable_twin(cls):
-    """A non-frozen copy of a frozen dataclass (Drake's loader assigns with setattr)."""
-    if cls in _MUTABLE_TWINS:
-        return _MUTABLE_TWINS[cls]
+def _scalar(value, expected):
+    """A YAML scalar that :func:`_check_yaml_scalar` accepted, as the field stores it: a
+    float field takes ints and number strings, an int field integral floats."""
+    if expected is float:
+        return float(value)
+    if expected is int:
+        return int(value)
+    return value
+
+
+def _from_plain(cls, data, base):
+    """``base`` (a ``cls``) with the fields that the checked YAML ``data`` names replaced;
+    every dataclass is built again, so its validation runs."""
+    if not data:
+        return base
     hints = _field_types(cls)
-    specs = []
-    for f in dataclasses.fields(cls):
-        tp = hints[f.name]
-        if _is_dataclass_type(tp):
-            twin = _mutable_twin(tp)
-            specs.append((f.name, twin, field(default_factory=twin)))
-        elif f.default_factory is not dataclasses.MISSING:
-            specs.append((f.name, tp, field(default_factory=f.default_factory)))
+    changes = {}
+    for key, value in data.items():
+        expected, current = hints[key], getattr(base, key)
+        if _is_dataclass_type(expected):
+            changes[key] = _from_plain(expected, value, current)
+        elif expected is SimulatorConfig:
+            config = copy_simulator_config(current)
+            types = {f.name: f.type for f in SimulatorConfig.__fields__}
+            for sub, sub_value in value.items():
+                setattr(config, sub, _scalar(sub_value, types[sub]))
+            changes[key] = config
         else:
-            specs.append((f.name, tp, field(default=f.default)))
-    twin = dataclasses.make_dataclass(cls.__name__, specs)
-    _MUTABLE_TWINS[cls] = twin
-    return twin
-
-
-def _to_twin(obj):
-    twin_cls = _mutable_twin(type(obj))
-    kwargs = {}
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        kwargs[f.name] = _to_twin(value) if dataclasses.is_dataclass(value) else value
-    return twin_cls(**kwargs)
-
-
-def _from_twin(cls, twin):
-    hints = _field_types(cls)
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        value = getattr(twin, f.name)
-        tp = hints[f.name]
-        if _is_dataclass_type(tp):
-            value = _from_twin(tp, value)
-        elif tp is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        kwargs[f.name] = value
-    return cls(**kwargs)
+            changes[key] = _scalar(value, expected)
+    return dataclasses.replace(base, **changes)
 
 
 #: Bounds of a YAML parameter input (a ``params.yaml`` is about 4 KiB, 400 YAML events and
-#: 5 levels deep): larger or deeper input is refused before Drake's loader sees it.
+#: 5 levels deep): larger or deeper input is refused before it is parsed.
 MAX_YAML_BYTES = 1 << 20
 MAX_YAML_EVENTS = 20_000
 MAX_YAML_DEPTH = 32
@@ -1085,15 +1083,15 @@ def _yaml_error_text(err) -> str:
 def parse_yaml(text: str, source: str = "YAML text"):
     """The raw data (dicts, lists, scalars) of YAML ``text`` after :func:`check_yaml_text`.
 
-    Root-level keys starting with ``_`` are kept (Drake's loader drops them silently), so
-    that :func:`load_yaml` reports them as unknown keys.
+    Root-level keys starting with ``_`` are kept (pydrake's ``yaml_load`` would drop them
+    silently), so that :func:`load_yaml` reports them as unknown keys.
     """
     import yaml
     from pydrake.common.yaml import yaml_load
 
     check_yaml_text(text, source)
     if not text.strip():
-        return None  # Drake's loader takes data="" for no data
+        return None  # no data
     try:
         return yaml_load(data=text, private=True)
     except (ArithmeticError, LookupError, RecursionError, TypeError, ValueError,
@@ -1114,8 +1112,6 @@ def load_yaml(cls, *, data: str | None = None, filename=None, defaults=None,
     empty; these raise :class:`YamlInputError` (a ValueError). Every error about a file
     starts with its name (or ``source``, which names ``data`` for messages).
     """
-    from pydrake.common.yaml import yaml_load_typed
-
     if (data is None) == (filename is None):
         raise ValueError("load_yaml needs exactly one of data= or filename=")
     if source is None and filename is not None:
@@ -1127,13 +1123,7 @@ def load_yaml(cls, *, data: str | None = None, filename=None, defaults=None,
         raise YamlInputError(where, f"is empty: expected a mapping of {cls.__name__} fields")
     try:
         _check_keys(cls, raw, "")
-        base = defaults if defaults is not None else cls()
-        try:
-            twin = yaml_load_typed(schema=_mutable_twin(cls), data=text,
-                                   defaults=_to_twin(base))
-        except (RuntimeError, TypeError, ValueError) as err:  # Drake's own type errors
-            raise ValueError(f"YAML does not match {cls.__name__}: {err}") from err
-        return _from_twin(cls, twin)
+        return _from_plain(cls, raw, defaults if defaults is not None else cls())
     except ValueError as err:
         if source is None:
             raise
@@ -1143,9 +1133,9 @@ def load_yaml(cls, *, data: str | None = None, filename=None, defaults=None,
 
 def dump_yaml(obj) -> str:
     """YAML text of a parameter dataclass (every field, reloadable by :func:`load_yaml`)."""
-    from pydrake.common.yaml import yaml_dump_typed
+    import yaml
 
-    return yaml_dump_typed(_to_twin(obj))
+    return yaml.safe_dump(_to_plain(obj), sort_keys=False, default_flow_style=False)
 
 
 def save_yaml(obj, filename) -> None:

@@ -154,3 +154,23 @@ def test_equal_scenarios_hash_equal_and_unequal_ones_differ():
     assert a == b and hash(a) == hash(b) and len({a, b}) == 1
     c = Scenario(t_final=0.7)
     assert c != a and len({a, c}) == 2
+
+
+def test_yaml_converts_scalars_as_the_fields_store_them_and_builds_frozen_validated_objects():
+    """One converter, no mutable copies: number strings and ints become floats, integral
+    floats ints, a SimulatorConfig field changes only what is named, and the frozen
+    dataclasses are built again (validated, not mutated)."""
+    base = Scenario(target="mars")
+    text = ("h: 2\nt_final: '1e-01'\ndisturbance: {irregular_seed: 3.0}\n"
+            "simulator_config: {max_step_size: 1e-4}\n")
+    got = load_yaml(Scenario, data=text, defaults=base)
+    assert got.h == 2.0 and isinstance(got.h, float)
+    assert got.t_final == 0.1
+    assert got.disturbance.irregular_seed == 3 and isinstance(got.disturbance.irregular_seed, int)
+    assert got.simulator_config.max_step_size == 1e-4
+    assert got.simulator_config.accuracy == base.simulator_config.accuracy
+    assert got.target == "mars" and base.h == Scenario().h  # the defaults object untouched
+    assert base.simulator_config.max_step_size == Scenario().simulator_config.max_step_size
+    assert type(got) is Scenario and type(got.disturbance).__name__ == "DisturbanceParams"
+    with pytest.raises(ValueError, match=r"Scenario\.simulator_config\.max_step_size = -1\.0"):
+        load_yaml(Scenario, data="simulator_config: {max_step_size: -1}")
