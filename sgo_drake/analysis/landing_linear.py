@@ -107,45 +107,69 @@ def smooth_landing_nominal(nominal: SgoParams, controller: str, pam_law: str,
                                                                     boundary_layer=phi))
 
 
+def _refuse_ofmpc(controller: str) -> None:
+    if controller == "ofmpc":
+        raise DiscreteStateError(
+            "cannot linearise the landing OF-MPC: it is a discrete-time controller (one QP "
+            "per period) with no continuous counterpart; linearise 'pdtrc' or 'ffpid', or "
+            "analyse LandingMpcController on its own as a discrete system")
+
+
+def landing_analysis_loop(loop, inputs=(), outputs=(), break_signal: str | None = None,
+                          boundary_layer: float | None = None):
+    """``loop`` (a landing loop, or a mission with its phase fixed) rebuilt by its own
+    builder with analysis taps: measurement noise left out, the PdT PAM law given a
+    boundary layer (:func:`smooth_landing_nominal`). Its ``taps`` name the exported ``u``
+    and ``y`` elements, its ``notes`` what was changed for the analysis."""
+    if loop.phase not in LANDING_DIAGRAMS:
+        raise ValueError(f"landing_analysis_loop takes a landing or mission loop; this one "
+                         f"is a {loop.phase!r} loop (sgo_drake.analysis.linear.analysis_loop "
+                         "analyses the descent)")
+    if break_signal is not None:
+        check_choice("break_signal", break_signal, LANDING_BREAK_SIGNALS)
+    _refuse_ofmpc(loop.controller)
+    args = loop.build_args
+    fixed_phase = args.get("fixed_phase")
+    if loop.phase == "mission" and fixed_phase is None:
+        raise DiscreteStateError("cannot linearise a mission whose PhaseSupervisor detects "
+                                 "touchdown (discrete state): build it with fixed_phase="
+                                 "'descent' or 'landing'")
+    notes = list(loop.notes)
+    true = noise_free_params(loop.params, notes)
+    nominal = true if args["nominal"] is None else args["nominal"]
+    nominal = smooth_landing_nominal(nominal, loop.controller, args["pam_law"], boundary_layer,
+                                     notes)
+    if loop.phase == "mission":
+        notes.append(f"mission diagram with the PhaseSupervisor in input mode, phase fixed "
+                     f"at {fixed_phase!r} ({FIXED_PHASES[fixed_phase]})")
+    tapped = loop.rebuild(params=true, nominal=nominal, meshcat=None,
+                          taps=Taps(inputs, outputs, break_signal))
+    tapped.notes = notes
+    return tapped
+
+
 def build_landing_analysis_loop(params: SgoParams, scenario, controller: str = "pdtrc",
                                 pam_law: str = "pdt", *, inputs=(), outputs=(),
                                 break_signal: str | None = None,
                                 nominal: SgoParams | None = None,
                                 boundary_layer: float | None = None,
                                 diagram: str = "landing", fixed_phase: str = "landing"):
-    """The landing loop (or the mission with ``fixed_phase``) built with analysis taps.
-
-    Measurement noise is left out; the PdT PAM law gets a boundary layer
-    (:func:`smooth_landing_nominal`). Returns the builder's ``ClosedLoop``; its ``taps``
-    names the exported ``u`` and ``y`` elements and ``notes`` (an added attribute) what
-    was changed for the analysis.
-    """
+    """The landing loop at its rest start (or the mission with ``fixed_phase``), built by
+    its builder and rebuilt with analysis taps (:func:`landing_analysis_loop`)."""
     check_choice("diagram", diagram, LANDING_DIAGRAMS)
     check_choice("controller", controller, sorted(LANDING_CONTROLLERS))
     check_choice("pam_law", pam_law, PAM_LAWS)
     if break_signal is not None:
         check_choice("break_signal", break_signal, LANDING_BREAK_SIGNALS)
-    if controller == "ofmpc":
-        raise DiscreteStateError(
-            "cannot linearise the landing OF-MPC: it is a discrete-time controller (one QP "
-            "per period) with no continuous counterpart; linearise 'pdtrc' or 'ffpid', or "
-            "analyse LandingMpcController on its own as a discrete system")
-    notes: list = []
-    true = noise_free_params(params, notes)
-    nominal = true if nominal is None else nominal
-    nominal = smooth_landing_nominal(nominal, controller, pam_law, boundary_layer, notes)
-    taps = Taps(inputs, outputs, break_signal)
+    _refuse_ofmpc(controller)  # before anything is built
     if diagram == "landing":
-        loop = build_landing(true, scenario, controller, "full", nominal=nominal,
-                             pam_law=pam_law, taps=taps, start="rest")
+        loop = build_landing(params, scenario, controller, "full", nominal=nominal,
+                             pam_law=pam_law, start="rest")
     else:
         check_choice("fixed_phase", fixed_phase, tuple(FIXED_PHASES))
-        loop = build_mission(true, scenario, controller, "full", nominal=nominal,
-                             pam_law=pam_law, taps=taps, fixed_phase=fixed_phase)
-        notes.append(f"mission diagram with the PhaseSupervisor in input mode, phase fixed "
-                     f"at {fixed_phase!r} ({FIXED_PHASES[fixed_phase]})")
-    loop.notes = notes
-    return loop
+        loop = build_mission(params, scenario, controller, "full", nominal=nominal,
+                             pam_law=pam_law, fixed_phase=fixed_phase)
+    return landing_analysis_loop(loop, inputs, outputs, break_signal, boundary_layer)
 
 
 def _signal(loop, context, name: str) -> float:

@@ -212,3 +212,30 @@ def test_mission_descent_phase_is_linearised_at_a_snapshot(moon):
     assert np.min(np.abs(poles - observer)) < 1e-6 * abs(observer)
     assert np.min(np.abs(poles)) < 1e-9  # the drum position: the law controls speed only
     assert np.all(poles.real[np.abs(poles) > 1e-9] < 0)
+
+
+def test_the_landing_analysis_rebuilds_the_loop_it_is_given(moon):
+    """landing_analysis_loop wraps a built landing (or fixed-phase mission) loop: the same
+    builder, noise off, the PdT PAM law smoothed, the taps exported; a descent loop and a
+    mission that detects touchdown are refused with what to do."""
+    from sgo_drake.analysis.landing_linear import landing_analysis_loop
+    from sgo_drake.diagrams.descent import build_descent
+    from sgo_drake.diagrams.landing import build_landing
+    from sgo_drake.diagrams.mission import build_mission
+
+    params, scenario = moon
+    noisy = dataclasses.replace(params, sensors=dataclasses.replace(params.sensors,
+                                                                    force_noise_std=0.5))
+    loop = build_landing(noisy, scenario, start="rest")
+    tapped = landing_analysis_loop(loop, ["d_load"], ["force_error"])
+    assert tapped.builder is build_landing and tapped.build_args["start"] == "rest"
+    assert tapped.params.sensors.force_noise_std == 0.0
+    assert params.landing.boundary_layer == 0.0  # the paper's law, smoothed for Linearize:
+    assert tapped.nominal.landing.boundary_layer == pytest.approx(0.01)
+    assert tapped.taps.output_names == ["force_error", "guard"]
+    assert any("noise left out" in n for n in tapped.notes)
+    with pytest.raises(ValueError, match="takes a landing or mission loop; this one is a "
+                                         "'descent' loop"):
+        landing_analysis_loop(build_descent(params, scenario))
+    with pytest.raises(DiscreteStateError, match="fixed_phase="):
+        landing_analysis_loop(build_mission(params, scenario))
