@@ -849,8 +849,8 @@ def _check_yaml_scalar(where: str, value, expected) -> None:
 
     A float field also takes a string that looks like a number and parses to a finite
     float (YAML 1.1 reads ``1e-05`` as a string; converted with ``float()``); an int field
-    takes an integral float (``3.0`` is stored as 3). Non-finite numbers (``.inf``, ``'1e400'``, ``'nan'``)
-    are refused: every float parameter must be finite.
+    takes an integral float (``3.0`` is stored as 3). Non-finite numbers (``.inf``,
+    ``'1e400'``, ``'nan'``) are refused: every float parameter must be finite.
     """
     name = expected.__name__
     if expected is float and isinstance(value, str):

@@ -156,7 +156,9 @@ class Watchdog:
         if t - self._progress_t >= budget.min_step_size:
             self._progress_t, self._progress_wall = t, now
         x = context.get_continuous_state_vector().CopyToVector()
-        if x.size and not math.isfinite(x.dot(x)):  # NaN and inf propagate: a cheap test
+        # NaN and inf propagate through the sum: a cheap test, confirmed element by element
+        # (finite states summing past 1.8e308 overflow it without being non-finite)
+        if x.size and not math.isfinite(x.sum()) and not np.all(np.isfinite(x)):
             bad = np.nonzero(~np.isfinite(x))[0]
             names = ([self.state_names[i] for i in bad] if self.state_names
                      and len(self.state_names) == x.size else [f"x[{i}]" for i in bad])

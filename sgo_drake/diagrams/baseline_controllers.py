@@ -1,7 +1,8 @@
 """The paper's baselines (Section 4) as descent controllers: ``ffpid`` and ``ofmpc``.
 
 Registered in ``DESCENT_CONTROLLERS`` (``registry.py``) on import; ``controllers.py``
-imports this module, which imports only the registry. Their parameters are ``params.ffpid`` and ``params.ofmpc``.
+imports this module, which imports only the registry. Their parameters are
+``params.ffpid`` and ``params.ofmpc``.
 """
 
 from __future__ import annotations

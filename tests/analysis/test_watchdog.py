@@ -7,7 +7,7 @@ import time
 
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
 from sgo_drake import SimulationError, simulate
 from sgo_drake.analysis.watchdog import RunBudget, Watchdog, WatchdogStop
@@ -117,3 +117,26 @@ def test_a_descent_only_run_past_touchdown_fails_with_the_touchdown_time(plant):
     with pytest.raises(SimulationError, match=r"the load reached the landing support at "
                                               r"t = 1\.10[78] s in a descent-only run"):
         simulate(loop)
+
+
+def test_a_huge_but_finite_state_is_not_called_non_finite():
+    """The cheap finiteness check (it was x.x, which overflows above 1e154) must not call a
+    huge finite state non-finite (it stopped such a run with an empty state name); a NaN
+    state still stops it."""
+    builder = DiagramBuilder()
+    builder.AddSystem(_Scalar(lambda x: 0.0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    watchdog = Watchdog(diagram, RunBudget(), t_final=1.0)
+    with watchdog:
+        context.SetContinuousState([1e200])
+        for k in range(2 * Watchdog.CHECK_EVERY):  # every check of the state comes round
+            context.SetTime(1e-3 * (k + 1))
+            status = watchdog.monitor(context)
+            assert status.severity() == EventStatus.Succeeded().severity()
+        assert watchdog.reason is None
+        context.SetContinuousState([float("nan")])
+        for k in range(Watchdog.CHECK_EVERY):
+            context.SetTime(0.1 + 1e-3 * k)
+            watchdog.monitor(context)
+    assert watchdog.reason.startswith("the run diverged: state x[0] became non-finite at t = ")
