@@ -123,10 +123,7 @@ def _best_law_metric(key: RunKey, backend: str = "compiled") -> float:
 
 def best_law_text(value: float) -> str:
     """The claim line's text for the best law (29) found, measured at ``value`` [N]."""
-    names = {"landing.gamma": "gamma", "landing.eta_L": "eta_L", "landing.T_d": "T_d",
-             "landing.k_p": "k_p", "landing.k_v": "k_v", "support.k_l": "k_l",
-             "support.c_l": "c_l"}
-    settings = ", ".join(f"{names[k]} = {v:.4g}" for k, v in BEST_LAW_29.items())
+    settings = ", ".join(f"{k.rsplit('.', 1)[1]} = {v:.4g}" for k, v in BEST_LAW_29.items())
     here = "the run failed" if not math.isfinite(value) else f"{value:.4g} N here"
     return f"best law (29) found ({BEST_LAW_29_SOURCE}): {settings}: {here}"
 
@@ -286,7 +283,7 @@ def _run_parallel(keys, dirs: dict, pool, workers: int, configs: dict, metrics: 
                 else:
                     fut.result()
             refill()
-    except BaseException:
+    except BaseException:  # before the caller's atomic_dir removes the temporary output
         stop_pool(pool)
         raise
     pool.shutdown(wait=True)

@@ -82,7 +82,7 @@ import dataclasses
 import numpy as np
 from pydrake.systems.primitives import RandomSource
 
-from sgo_drake.diagrams.taps import APPLIED_TORQUE_SIDES, Taps
+from sgo_drake.diagrams.taps import APPLIED_TORQUE_SIDES, Taps, check_applied_torque
 from sgo_drake.params import check_choice, SgoParams
 from sgo_drake.systems.of_mpc_controller import OutputFeedbackMpcController
 
@@ -156,7 +156,8 @@ def analysis_loop(closed_loop, inputs=(), outputs=(), break_signal: str | None =
             the controllers' ``tau_applied`` inputs measure.
         smooth_laws: replace PdTRC's strict law by its boundary-layer law (for Linearize).
 
-    Measurement noise is left out. Returns the rebuilt ``ClosedLoop``: ``taps`` names the
+    Measurement noise is left out (an injection named twice is refused by ``Taps``).
+    Returns the rebuilt ``ClosedLoop``: ``taps`` names the
     exported ``u`` and ``y`` elements, ``notes`` what was changed for the analysis.
     """
     if closed_loop.phase != "descent":
@@ -166,16 +167,12 @@ def analysis_loop(closed_loop, inputs=(), outputs=(), break_signal: str | None =
     if break_signal is not None and break_signal not in BREAK_SIGNALS:
         raise ValueError(f"break_signal = {break_signal!r} is invalid: allowed values are "
                          f"None, {', '.join(BREAK_SIGNALS)}")
-    if applied_torque not in APPLIED_TORQUE_SIDES:
-        raise ValueError(f"applied_torque = {applied_torque!r} is invalid: allowed values "
-                         f"are {', '.join(APPLIED_TORQUE_SIDES)}")
+    check_applied_torque(applied_torque)
     allowed = INJECTIONS + ((break_signal,) if break_signal else ())
     for name in inputs:
         if name not in allowed:
             raise ValueError(f"input {name!r} is invalid: allowed inputs are "
                              f"{', '.join(allowed)}")
-    if len(set(inputs)) != len(inputs):
-        raise ValueError(f"inputs {list(inputs)} name an injection twice")
     if break_signal == "omega" and "n_omega" in inputs:
         raise ValueError("n_omega has no meaning with the loop broken at omega")
     if break_signal and break_signal not in inputs:

@@ -24,6 +24,7 @@ from sgo_drake.analysis.linear_model import (DiscreteStateError, LinearizationEr
                                              LinearModel, NoEquilibriumError,
                                              NotAnEquilibriumError)
 from sgo_drake.analysis.simulate import copy_simulator_config
+from sgo_drake.systems.pdt_observer import SAMPLED_LINEARIZATION_HINT
 
 
 # --------------------------------------------------------------------------------------
@@ -109,12 +110,10 @@ def _instantiations(template) -> tuple:
     return tuple(template[params] for params in template.param_list)
 
 
-SAMPLED_HINT = ("linearise the sampled controller's continuous counterpart "
-                "(params.sensors.sample_period = 0: continuous observer, no torque hold)")
 
 #: Hints for the state of Drake's own systems (ours declare ``linearization_hint``).
 _DRAKE_HINTS = (
-    (_instantiations(ZeroOrderHold_), SAMPLED_HINT),
+    (_instantiations(ZeroOrderHold_), SAMPLED_LINEARIZATION_HINT),
     ((RandomSource,), "measurement noise: set params.sensors.*_noise_std = 0 (noise does "
                       "not change a linearisation)"),
 )

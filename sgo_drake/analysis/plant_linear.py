@@ -20,7 +20,7 @@ from sgo_drake.analysis.linear_model import LinearizationError, LinearModel
 from sgo_drake.analysis.operating_points import (continuous_states_by_path, leaf_contexts,
                                                  linearize, plant_value, snapshot_time)
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium
-from sgo_drake.diagrams.taps import APPLIED_TORQUE_SIDES, add_error_signals, export_signals
+from sgo_drake.diagrams.taps import add_error_signals, check_applied_torque, export_signals
 from sgo_drake.params import SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
 
@@ -106,9 +106,7 @@ def _ofmpc_parts(params, scenario, plant, nominal, inputs, outputs, break_signal
     """(law, continuous plant model, its outputs, notes, t0, allowed inputs) of the OF-MPC."""
     from sgo_drake.systems.of_mpc_controller import OutputFeedbackMpcController
 
-    if applied_torque not in APPLIED_TORQUE_SIDES:
-        raise ValueError(f"applied_torque = {applied_torque!r} is invalid: allowed values "
-                         f"are {', '.join(APPLIED_TORQUE_SIDES)}")
+    check_applied_torque(applied_torque)
     nominal = params if nominal is None else nominal
     mpc = nominal.ofmpc
     if nominal.sensors.omega_noise_std > mpc.omega_noise_std:  # as add_ofmpc

@@ -25,6 +25,15 @@ from pydrake.systems.primitives import Adder, Demultiplexer, Gain, Multiplexer
 APPLIED_TORQUE_SIDES = ("plant", "controller")
 
 
+def check_applied_torque(side: str) -> str:
+    """``side`` if it is one of :data:`APPLIED_TORQUE_SIDES`, else ValueError naming the
+    allowed values."""
+    if side not in APPLIED_TORQUE_SIDES:
+        raise ValueError(f"applied_torque = {side!r} is invalid: allowed values are "
+                         f"{', '.join(APPLIED_TORQUE_SIDES)}")
+    return side
+
+
 def add_sum(builder, name: str, a, b, gain_b: float = 1.0):
     """Port ``a + gain_b * b`` (an Adder named ``name``; ``a`` itself if ``b`` is None)."""
     if b is None:
@@ -78,9 +87,7 @@ class Taps:
 
     def __init__(self, inputs=(), outputs=(), break_signal: str | None = None,
                  applied_torque: str = "plant"):
-        if applied_torque not in APPLIED_TORQUE_SIDES:
-            raise ValueError(f"applied_torque = {applied_torque!r} is invalid: allowed values "
-                             f"are {', '.join(APPLIED_TORQUE_SIDES)}")
+        check_applied_torque(applied_torque)
         self.inputs = list(inputs)
         self.outputs = list(outputs)
         self.break_signal = break_signal

@@ -29,7 +29,8 @@ import numpy as np
 
 from sgo_drake.plotting import (claim_band, controller_label, controller_style,
                                 event_line, landing_events, landing_window, subplots)
-from sgo_drake.studies.report import BOOLEAN_METRICS, SPEC_BOUNDS, cell_number, unique_runs_in_order
+from sgo_drake.studies.report import (BOOLEAN_METRICS, SPEC_BOUNDS, cell_number, spec_bound,
+                                     unique_runs_in_order)
 
 #: Legend label (prefix) of the markers of failed, diverged and timed-out runs.
 FAILED_LABEL = "failed/diverged/timeout"
@@ -131,9 +132,7 @@ def _of(rows: list, controller) -> list:
 def _bound(spec, metric: str):
     """(bound, text) of ``metric``: the specs bound, a boolean's good value, or None."""
     if metric in SPEC_BOUNDS:
-        field, unit = SPEC_BOUNDS[metric]
-        bound = float(getattr(spec.resolve().params.specs, field))
-        return bound, f"{metric} <= {bound:g} {unit} (specs.{field})"
+        return spec_bound(spec.resolve().params.specs, metric)
     if metric in BOOLEAN_PASS:
         return None, f"{metric} is {'true' if BOOLEAN_PASS[metric] else 'false'}"
     return None, None
@@ -323,8 +322,8 @@ def worst_runs_figure(spec, rows: list, k: int = 3, metric: str | None = None):
     - 0.05 s to touchdown + T_d + 0.2 s). The controllers' model is the study's
     (``controller_model``, as :func:`sgo_drake.studies.runner.execute_run` builds it)."""
     from sgo_drake.analysis.landing_metrics import find_touchdown
-    from sgo_drake.scenarios import resolve_run, run
-    from sgo_drake.studies.runner import nominal_overrides
+    from sgo_drake.scenarios import run
+    from sgo_drake.studies.runner import controllers_model, nominal_overrides
 
     metric = _check_metric(spec, metric)
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
@@ -341,10 +340,8 @@ def worst_runs_figure(spec, rows: list, k: int = 3, metric: str | None = None):
     for j, (value, index, row) in enumerate(worst):
         values = _run_values(spec, row)
         config = spec.resolve(index) if spec.optimize is None else spec.resolve_with(values)
-        nominal_set = nominal_overrides(spec, values)
-        nominal = None if nominal_set is None else resolve_run(
-            spec.scenario, controller=spec.controller, overrides=nominal_set,
-            command="study").params
+        nominal = controllers_model(spec.scenario, spec.controller,
+                                    nominal_overrides(spec, values))
         result, _ = run(config, budget=spec.budget(), progress=False, nominal=nominal)
         signal = result["F_p"] - result["F_s"] if landing else result["force_error"]
         parts = [f"run {index}"]
@@ -379,8 +376,6 @@ def worst_runs_figure(spec, rows: list, k: int = 3, metric: str | None = None):
     ax.set_title(f"{spec.scenario}: the {len(worst)} ok run(s) with the largest {metric}",
                  fontsize=10)
     return fig
-
-
 
 
 def pareto_figure(spec, rows: list, front: dict):

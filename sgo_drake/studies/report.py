@@ -26,6 +26,16 @@ SPEC_BOUNDS = {
 BOOLEAN_METRICS = ("meets_specs_after_Td", "stroke_exceeded", "pam_left_valid_range")
 
 
+def spec_bound(specs, metric: str) -> tuple:
+    """(bound, how it reads) of ``metric`` against ``specs`` (a ``params.specs``) if the
+    metric is in :data:`SPEC_BOUNDS`, else (None, None)."""
+    if metric not in SPEC_BOUNDS:
+        return None, None
+    name, unit = SPEC_BOUNDS[metric]
+    bound = float(getattr(specs, name))
+    return bound, f"{metric} <= {bound:g} {unit} (specs.{name})"
+
+
 def cell_number(text: str) -> float:
     if text in ("", None):
         return math.nan
@@ -86,11 +96,10 @@ def _metric_statistics(spec, ok: list, specs) -> dict:
                                                 "max")})
         if m in BOOLEAN_METRICS:
             entry["pass_rate"] = float(finite.mean()) if finite.size else math.nan
-        if m in SPEC_BOUNDS:
-            name, unit = SPEC_BOUNDS[m]
-            bound = float(getattr(specs, name))
+        bound, text = spec_bound(specs, m)
+        if bound is not None:
             within = np.isfinite(values) & (values <= bound)
-            entry["spec"] = f"{m} <= {bound:g} {unit} (specs.{name})"
+            entry["spec"] = text
             entry["spec_pass_rate"] = float(within.mean()) if values.size else math.nan
         metrics[m] = {k: json_value(v) for k, v in entry.items()}
     return metrics

@@ -75,10 +75,8 @@ def execute_run(task: dict) -> dict:
     try:
         config = resolve_run(task["scenario"], controller=task["controller"],
                              overrides=task["overrides"], command="study")
-        nominal = None
-        if task.get("nominal_overrides") is not None:  # the controllers keep the nominal rig
-            nominal = resolve_run(task["scenario"], controller=task["controller"],
-                                  overrides=task["nominal_overrides"], command="study").params
+        nominal = controllers_model(task["scenario"], task["controller"],
+                                    task.get("nominal_overrides"))
         _, metrics = run(config, budget=RunBudget(wall_time_s=task["time_limit_s"]),
                          progress=False, nominal=nominal)
         for m in task["metrics"]:
@@ -92,6 +90,18 @@ def execute_run(task: dict) -> dict:
             err, (ValueError, RuntimeError)) else str(err))
     row["wall_time_s"] = time.perf_counter() - start
     return row
+
+
+def controllers_model(scenario: str, controller, nominal_overrides):
+    """The controllers' model of a run from its ``nominal_overrides``
+    (:func:`nominal_overrides`): None when they know the drawn rig, else the parameters of
+    the fixed set (they keep the nominal rig while the drawn one varies)."""
+    if nominal_overrides is None:
+        return None
+    from sgo_drake.scenarios import resolve_run
+
+    return resolve_run(scenario, controller=controller, overrides=nominal_overrides,
+                       command="study").params
 
 
 def nominal_overrides(spec: StudySpec, values: dict):

@@ -309,11 +309,15 @@ class StudySpec:
         return [d.name for d in self.vary] + [n for n, _ in self.grid]
 
     @property
+    def combinations(self) -> int:
+        """How many combinations the grid has (1 without a grid)."""
+        return math.prod(len(v) for _, v in self.grid)
+
+    @property
     def n_runs(self) -> int:
         if self.optimize is not None:
             return self.optimize.budget
-        combinations = math.prod(len(v) for _, v in self.grid) if self.grid else 1
-        return combinations * (int(self.samples) if self.vary else 1)
+        return self.combinations * (int(self.samples) if self.vary else 1)
 
     @property
     def phase(self) -> str:
@@ -332,8 +336,7 @@ class StudySpec:
             raise IndexError(f"run {index} is outside the study (0 to {self.n_runs - 1})")
         # run = draw * combinations + combination: a draw's grid runs are neighbours, and
         # they share the draw (paired: e.g. each controller sees the same rigs)
-        combinations = math.prod(len(v) for _, v in self.grid) if self.grid else 1
-        draw, rest = divmod(index, combinations)
+        draw, rest = divmod(index, self.combinations)
         out = {}
         for name, vals in reversed(self.grid):
             rest, k = divmod(rest, len(vals))

@@ -16,6 +16,13 @@ def _base_gain(observer: ObserverParams) -> float:
     return math.pi / (2.0 * observer.delta_o * observer.T_o)
 
 
+#: What to do when Linearize meets a sampled law's discrete state (the sampled observer's,
+#: a zero-order hold's).
+SAMPLED_LINEARIZATION_HINT = (
+    "linearise the sampled controller's continuous counterpart "
+    "(params.sensors.sample_period = 0: continuous observer, no torque hold)")
+
+
 @TemplateSystem.define("PdTDisturbanceObserver_")
 def PdTDisturbanceObserver_(T):
     class Impl(LeafSystem_[T]):
@@ -78,9 +85,7 @@ def PdTDisturbanceObserver_(T):
         """
 
         #: what to do when Linearize meets this system's discrete state
-        linearization_hint = ("linearise the sampled controller's continuous counterpart "
-                              "(params.sensors.sample_period = 0: continuous observer, no "
-                              "torque hold)")
+        linearization_hint = SAMPLED_LINEARIZATION_HINT
 
         #: names of the continuous states, in order (the estimate, continuous form)
         state_names = ("d_hat",)
