@@ -24,6 +24,7 @@ from sgo_drake.analysis.linear_model import (DiscreteStateError, LinearizationEr
                                              LinearModel, NoEquilibriumError,
                                              NotAnEquilibriumError)
 from sgo_drake.analysis.simulate import copy_simulator_config
+from sgo_drake.diagrams.loop import leaf_contexts
 from sgo_drake.systems.pdt_observer import SAMPLED_LINEARIZATION_HINT
 
 
@@ -42,20 +43,6 @@ def continuous_states_by_path(diagram, root_context) -> dict:
     return {path: sub.get_continuous_state_vector().CopyToVector()
             for path, _, sub in leaf_contexts(diagram, root_context)
             if sub.num_continuous_states()}
-
-
-def leaf_contexts(system, context, prefix=""):
-    """(path name, leaf system, its context) of every leaf system, depth first."""
-    if isinstance(system, Diagram):
-        for sub in system.GetSystems():
-            sub_ctx = system.GetSubsystemContext(sub, context)
-            name = f"{prefix}{sub.get_name()}"
-            if isinstance(sub, Diagram):
-                yield from leaf_contexts(sub, sub_ctx, name + "/")
-            else:
-                yield name, sub, sub_ctx
-    else:
-        yield prefix or system.get_name(), system, context
 
 
 def continuous_state_names(system) -> list:

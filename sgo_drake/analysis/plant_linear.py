@@ -17,8 +17,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer
 
 from sgo_drake.analysis.linear_model import LinearizationError, LinearModel
-from sgo_drake.analysis.operating_points import (continuous_states_by_path, leaf_contexts,
+from sgo_drake.analysis.operating_points import (continuous_states_by_path,
                                                  linearize, plant_value, snapshot_time)
+from sgo_drake.diagrams.loop import leaf_contexts
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium
 from sgo_drake.diagrams.taps import add_error_signals, check_applied_torque, export_signals
 from sgo_drake.params import SgoParams, operating_point

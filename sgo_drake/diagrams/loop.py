@@ -113,9 +113,11 @@ class ClosedLoop:
         """Copy the continuous state and time of ``root_context`` (this loop's) into
         ``other_context`` of ``other``, a rebuild of this loop (same builder; taps add no
         state), subsystem by subsystem name."""
-        src = dict(_continuous_leaves(self.diagram, root_context))
-        for path, sub in _continuous_leaves(other.diagram, other_context):
+        src = {path: sub for path, _, sub in leaf_contexts(self.diagram, root_context)}
+        for path, _, sub in leaf_contexts(other.diagram, other_context):
             k = sub.num_continuous_states()
+            if k == 0:
+                continue
             if path not in src or src[path].num_continuous_states() != k:
                 raise ValueError(
                     f"cannot transfer the state: this loop has no subsystem {path!r} with "
@@ -124,11 +126,15 @@ class ClosedLoop:
         other_context.SetTime(root_context.get_time())
 
 
-def _continuous_leaves(diagram, context, prefix=""):
-    """(path, context) of every leaf of ``diagram`` with continuous state, depth first."""
-    for sub in diagram.GetSystems():
-        sub_ctx = diagram.GetSubsystemContext(sub, context)
-        if isinstance(sub, Diagram):
-            yield from _continuous_leaves(sub, sub_ctx, f"{prefix}{sub.get_name()}/")
-        elif sub_ctx.num_continuous_states():
-            yield f"{prefix}{sub.get_name()}", sub_ctx
+def leaf_contexts(system, context, prefix=""):
+    """(path name, leaf system, its context) of every leaf system, depth first."""
+    if isinstance(system, Diagram):
+        for sub in system.GetSystems():
+            sub_ctx = system.GetSubsystemContext(sub, context)
+            name = f"{prefix}{sub.get_name()}"
+            if isinstance(sub, Diagram):
+                yield from leaf_contexts(sub, sub_ctx, name + "/")
+            else:
+                yield name, sub, sub_ctx
+    else:
+        yield prefix or system.get_name(), system, context
