@@ -244,7 +244,7 @@ def test_a_stale_lock_of_another_user_is_replaced_or_named(tmp_path, monkeypatch
             raise PermissionError(13, "Permission denied", str(path))
         return real_open(path, flags, *args, **kwargs)
 
-    monkeypatch.setattr(output.os, "open", read_only)
+    monkeypatch.setattr(os, "open", read_only)
     pid = dead_pid()
     write_lock(tmp_path / ".run.lock", pid=pid)
     with reserve_output(tmp_path / "run") as r:
@@ -257,7 +257,7 @@ def test_a_stale_lock_of_another_user_is_replaced_or_named(tmp_path, monkeypatch
             raise PermissionError(1, "Operation not permitted", str(path))
         return real_unlink(path, *args, **kwargs)
 
-    monkeypatch.setattr(output.os, "unlink", sticky)
+    monkeypatch.setattr(os, "unlink", sticky)
     with pytest.raises(OutputLockedError, match=r"has a stale lock .*\.run\.lock \(pid "
                        r"\d+, started .*, is no longer running\) that cannot be removed "
                        r"\(Operation not permitted\): remove it or choose another --out"):
@@ -409,7 +409,8 @@ def test_force_never_replaces_a_mount_point():
 
 def test_force_never_replaces_a_folder_holding_a_mount_point(tmp_path, monkeypatch):
     (tmp_path / "a" / "m").mkdir(parents=True)
-    monkeypatch.setattr(output, "_mount_points", lambda: [Path("/"), tmp_path / "a" / "m"])
+    monkeypatch.setattr(output.targets, "_mount_points",
+                        lambda: [Path("/"), tmp_path / "a" / "m"])
     with pytest.raises(ValueError, match=r"it contains the mount point .*/a/m; replacing "):
         check_output_dir(tmp_path / "a", force=True)
     assert (tmp_path / "a" / "m").is_dir()
@@ -456,7 +457,7 @@ def test_unwritable_parent_is_refused_with_a_clear_message(tmp_path, monkeypatch
             raise PermissionError(13, "Permission denied", str(path))
         return real_open(path, flags, *args, **kwargs)
 
-    monkeypatch.setattr(output.os, "open", deny)
+    monkeypatch.setattr(os, "open", deny)
     with pytest.raises(PermissionError, match=f"cannot write in {tmp_path / 'a'} "
                                               r"\(permission denied\): choose another --out"):
         check_output_dir(tmp_path / "a" / "run")
