@@ -4,279 +4,30 @@ A :class:`RunConfig` holds every resolved parameter of one run; it is what ``par
 stores and what ``--config`` reloads. :func:`resolve_run` applies, in order, the named
 scenario's defaults, a YAML file, and ``KEY=VALUE`` overrides; :func:`run` builds,
 simulates and measures.
+
+:class:`RunConfig` and its resolution live in :mod:`sgo_drake.run_config`, ``compare``'s
+metric tables and Markdown in :mod:`sgo_drake.comparison`; both are re-exported here.
 """
 
 from __future__ import annotations
 
 import collections
 import math
-import re
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 # the table of named runs lives in the pydrake-free catalog (the CLI's parser reads it)
 from sgo_drake.catalog import (DEFAULT_PLANT, EXPERIMENT_NON_IDEALITIES,  # noqa: F401
                                SCENARIOS, ScenarioSpec)
-from sgo_drake.params import (DisturbanceParams, ParameterTypeError, Scenario, SgoParams,
-                              YamlInputError, check_choice, dump_yaml, load_yaml, parse_yaml,
-                              read_yaml_text)
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Everything one run needs; ``params.yaml`` is this object."""
-
-    scenario_name: str = "descent-moon"
-    controller: str = "pdtrc"
-    plant: str = "reduced"
-    pam_law: str = "pdt"  # landing PAM law of pdtrc: pdt (eq. 29), force_tracking, constant
-    scenario: Scenario = field(default_factory=Scenario)
-    params: SgoParams = field(default_factory=SgoParams)
-
-    def __post_init__(self):
-        if self.scenario_name not in SCENARIOS:
-            raise ValueError(f"scenario = {self.scenario_name!r} is invalid: allowed values "
-                             f"are {', '.join(SCENARIOS)}")
-        from sgo_drake.diagrams.landing import PAM_LAWS
-        from sgo_drake.diagrams.plant import PLANT_VARIANTS
-
-        phase = SCENARIOS[self.scenario_name].phase
-        allowed = controllers_for(phase)
-        if self.controller not in allowed:
-            raise ValueError(f"controller = {self.controller!r} is invalid for {phase} "
-                             f"scenarios: allowed values are {', '.join(allowed)}")
-        plants = PLANT_VARIANTS if phase == "descent" else ("full",)
-        if self.plant not in plants:
-            raise ValueError(f"plant = {self.plant!r} is invalid for {phase} scenarios: "
-                             f"allowed values are {', '.join(plants)}")
-        check_choice("pam_law", self.pam_law, PAM_LAWS)
-
-
-def controllers_for(phase: str) -> list:
-    """Controller names valid for a phase (a mission needs both registries)."""
-    from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS
-    from sgo_drake.diagrams.landing import LANDING_CONTROLLERS
-
-    if phase == "descent":
-        return sorted(DESCENT_CONTROLLERS)
-    if phase == "landing":
-        return sorted(LANDING_CONTROLLERS)
-    return sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
-
-
-def default_run(name: str) -> RunConfig:
-    """The named scenario's defaults."""
-    check_choice("scenario", name, SCENARIOS)
-    spec = SCENARIOS[name]
-    scenario = Scenario(target=spec.target, t_final=spec.t_final, h=spec.h,
-                        disturbance=DisturbanceParams(kind=spec.disturbance))
-    config = RunConfig(scenario_name=name, plant=DEFAULT_PLANT[spec.phase], scenario=scenario)
-    for assignment in spec.overrides:
-        config = apply_override(config, assignment)
-    return config
-
-
-def _nested_yaml(dotted_key: str, value_text: str) -> str:
-    parts = dotted_key.split(".")
-    lines = [" " * (2 * i) + f"{p}:" for i, p in enumerate(parts)]
-    lines[-1] += f" {value_text}"
-    return "\n".join(lines) + "\n"
-
-
-def full_key(key: str) -> str:
-    """Allow ``rig.m_l`` for ``params.rig.m_l`` and ``t_final`` for ``scenario.t_final``."""
-    import dataclasses
-
-    head = key.split(".")[0]
-    if head in {f.name for f in dataclasses.fields(RunConfig)}:
-        return key
-    if head in {f.name for f in dataclasses.fields(SgoParams)}:
-        return "params." + key
-    if head in {f.name for f in dataclasses.fields(Scenario)}:
-        return "scenario." + key
-    return key
-
-
-_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
-
-
-def _parse_override(assignment: str) -> tuple:
-    """(full dotted key, YAML text of the nested assignment) of one ``KEY=VALUE``.
-
-    Raises ValueError naming ``--set`` for a missing ``=``, a KEY that is not a dotted name,
-    a value with a control character (a newline would add keys of its own), or
-    ``scenario_name`` (the SCENARIO argument, never a parameter).
-    """
-    if not isinstance(assignment, str):
-        raise ParameterTypeError(f"--set {assignment!r} is invalid: expected a KEY=VALUE "
-                                 f"str, got {type(assignment).__name__}")
-    shown = _short(assignment)
-    key, sep, value = assignment.partition("=")
-    key = key.strip()
-    if not sep or not key:
-        raise ValueError(f"--set {shown} is invalid: expected KEY=VALUE, "
-                         "e.g. rig.m_l=50 or scenario.t_final=0.5")
-    if not _KEY.fullmatch(key):
-        raise ValueError(f"--set {shown} is invalid: KEY must be a dotted name of a "
-                         "parameter, e.g. rig.m_l, descent.k or scenario.t_final")
-    if any(ord(c) < 32 or ord(c) == 127 for c in value):
-        raise ValueError(f"--set {shown} is invalid: VALUE must be one line of YAML (it "
-                         "holds a newline or another control character)")
-    full = full_key(key)
-    if full.split(".")[0] == "scenario_name":
-        raise ValueError(f"--set {shown} is invalid: scenario_name cannot be set; it is the "
-                         "SCENARIO argument")
-    value = value.strip()
-    if re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value):
-        value = repr(float(value))  # YAML 1.1 reads 1e-4 (no dot) as a string
-    return full, _nested_yaml(full, value or "''")
-
-
-def _short(text, limit: int = 120) -> str:
-    shown = repr(text)
-    return shown if len(shown) <= limit else shown[:limit - 4] + "...'"
-
-
-def override_sets(assignment: str, dotted_key: str) -> bool:
-    """Whether the ``KEY=VALUE`` ``assignment`` sets the parameter at the full dotted
-    key ``dotted_key`` (e.g. ``"scenario.disturbance.kind"``), in any spelling: directly,
-    or inside a mapping value (``scenario.disturbance={kind: d1}``)."""
-    _, text = _parse_override(assignment)
-    source = f"--set {_short(assignment)}"
-    try:
-        node = parse_yaml(text, source)
-    except YamlInputError as err:
-        raise _override_yaml_error(source, err) from None
-    for part in dotted_key.split("."):
-        if not isinstance(node, dict) or part not in node:
-            return False
-        node = node[part]
-    return True
-
-
-def apply_override(config: RunConfig, assignment: str) -> RunConfig:
-    """``config`` with one ``KEY=VALUE`` applied (the value is read as YAML).
-
-    Raises ValueError naming ``--set`` and the field for a bad key or value (see
-    :func:`_parse_override`; the YAML value has the limits of :func:`load_yaml`).
-    """
-    _, text = _parse_override(assignment)
-    source = f"--set {_short(assignment)}"
-    try:
-        return load_yaml(RunConfig, data=text, defaults=config, source=source)
-    except YamlInputError as err:
-        raise _override_yaml_error(source, err) from None
-
-
-def _override_yaml_error(source: str, err: YamlInputError) -> YamlInputError:
-    """``err`` about the nested YAML of a ``--set``, said of its value: the lines and
-    columns of the nested text are not the user's."""
-    reason = re.sub(r" at line \d+, column \d+", "", err.reason)
-    if reason.split(" ", 1)[0] in ("is", "has", "cannot"):
-        reason = "the value " + reason
-    return YamlInputError(source, reason, f"{source} is invalid: {reason}")
-
-
-def _scenario_for(phase: str, target) -> str | None:
-    """The scenario of ``phase`` whose target is ``target`` and that has no overrides."""
-    for name, spec in SCENARIOS.items():
-        if spec.phase == phase and spec.target == target and not spec.overrides:
-            return name
-    return None
-
-
-def _check_file_identity(name: str, raw, config_file, command: str) -> None:
-    """Refuse a parameter file written for another scenario than ``name``."""
-    if not isinstance(raw, dict):
-        return  # load_yaml says what is wrong with it
-    shown = str(config_file)
-    if "scenario_name" in raw:
-        other = raw["scenario_name"]
-        if other == name:
-            return
-        if isinstance(other, str) and other in SCENARIOS:
-            raise ValueError(
-                f"--config {shown} was written for scenario {other!r}, not {name!r}: run "
-                f"`sgo-drake {command} {other} --config {shown}`, or remove scenario_name "
-                f"from the file to apply its parameters to {name}")
-        raise ValueError(
-            f"--config {shown} has scenario_name = {_short(other, 60)}, which is not a "
-            f"scenario (allowed values are {', '.join(SCENARIOS)}): remove scenario_name "
-            f"from the file to apply its parameters to {name}")
-    scenario = raw.get("scenario")
-    target = scenario.get("target") if isinstance(scenario, dict) else None
-    spec = SCENARIOS[name]
-    if target is not None and target != spec.target:
-        other = _scenario_for(spec.phase, target)
-        hint = (f"run `sgo-drake {command} {other} --config {shown}`, or "
-                if other is not None else "")
-        raise ValueError(
-            f"--config {shown} sets scenario.target = {_short(target, 40)}, but {name!r} "
-            f"is a {spec.target} scenario (and the file has no scenario_name that says it "
-            f"was written for {name}): {hint}remove scenario.target from the file to run "
-            f"{name} with its parameters")
-
-
-#: The options of :func:`resolve_run` and the parameter each of them sets.
-_OPTION_FIELDS = (("controller", "--controller", lambda c: c.controller),
-                  ("plant", "--plant", lambda c: c.plant),
-                  ("pam_law", "--pam-law", lambda c: c.pam_law),
-                  ("disturbance", "--disturbance", lambda c: c.scenario.disturbance.kind),
-                  ("t_final", "--t-final", lambda c: c.scenario.t_final))
-
-
-def resolve_run(name: str, *, controller: str | None = None, plant: str | None = None,
-                disturbance: str | None = None, t_final: float | None = None,
-                config_file=None, overrides=(), pam_law: str | None = None,
-                command: str = "simulate") -> RunConfig:
-    """Defaults of scenario ``name``, then ``config_file``, then options and overrides.
-
-    ``config_file`` must belong to ``name``: a file whose ``scenario_name`` is another
-    scenario is refused (ValueError naming the file and the command to run instead,
-    ``sgo-drake <command> ...``); a file without ``scenario_name`` is applied to ``name``,
-    unless it sets a ``scenario.target`` other than ``name``'s. An override that sets a
-    parameter given by an option to another value (``controller=ofmpc`` with
-    ``controller="pdtrc"``) is refused; ``scenario_name`` cannot be overridden.
-    """
-    check_choice("scenario", name, SCENARIOS)
-    if isinstance(overrides, str):
-        raise ParameterTypeError(f"overrides = {_short(overrides)} is invalid: expected a "
-                                 "list of KEY=VALUE str, got a str")
-    config = default_run(name)
-    if config_file is not None:
-        source = f"--config {config_file}"
-        text = read_yaml_text_as(config_file, source)
-        _check_file_identity(name, parse_yaml(text, source), config_file, command)
-        config = load_yaml(RunConfig, data=text, defaults=config, source=source)
-    if controller is not None:
-        config = replace(config, controller=controller)
-    if plant is not None:
-        config = replace(config, plant=plant)
-    if pam_law is not None:
-        config = replace(config, pam_law=pam_law)
-    scenario = config.scenario
-    if disturbance is not None:
-        scenario = replace(scenario, disturbance=replace(scenario.disturbance, kind=disturbance))
-    if t_final is not None:
-        scenario = replace(scenario, t_final=t_final)
-    config = replace(config, scenario=scenario)
-    options = {"controller": controller, "plant": plant, "pam_law": pam_law,
-               "disturbance": disturbance, "t_final": t_final}
-    for assignment in overrides:
-        config = apply_override(config, assignment)
-        for key, flag, get in _OPTION_FIELDS:
-            if options[key] is not None and get(config) != options[key]:
-                raise ValueError(
-                    f"--set {_short(assignment)} conflicts with {flag} {options[key]}: it "
-                    f"sets {key} to {get(config)!r}; give one of them")
-    return config
-
-
-def read_yaml_text_as(filename, source: str) -> str:
-    """:func:`~sgo_drake.params.read_yaml_text` with its errors naming ``source``."""
-    try:
-        return read_yaml_text(filename)
-    except YamlInputError as err:
-        raise YamlInputError(source, err.reason) from None
+# compare's metric tables and Markdown (re-exported: ``from sgo_drake.scenarios import ...``)
+from sgo_drake.comparison import (COMPARE_DISTURBANCE, COMPARISON_METRICS,  # noqa: F401
+                                  DESCENT_COMPARISON_METRICS, EMPTY_METRIC_NOTES,
+                                  LANDING_COMPARISON_METRICS, WALL_CLOCK_UNITS,
+                                  compare_disturbance, comparison_markdown)
+from sgo_drake.params import SgoParams, check_choice
+# RunConfig and its resolution (re-exported: ``from sgo_drake.scenarios import ...``)
+from sgo_drake.run_config import (RunConfig, apply_override, controllers_for,  # noqa: F401
+                                  default_run, dump_run_config, full_key, override_sets,
+                                  read_yaml_text_as, resolve_run, short_repr)
 
 
 def check_budget(config: RunConfig, allow_long: bool = False, budget=None) -> None:
@@ -464,62 +215,8 @@ def check_operating_time(config: RunConfig, t_operating, analysed: str = "descen
     ok = (not isinstance(t_operating, bool) and isinstance(t_operating, (int, float))
           and math.isfinite(t_operating) and 0.0 <= t_operating <= limit)
     if not ok:
-        raise ValueError(f"--at (t_operating) = {_short(t_operating, 40)} s is invalid: "
+        raise ValueError(f"--at (t_operating) = {short_repr(t_operating, 40)} s is invalid: "
                          f"allowed range is [0, {limit:.4g}] s ({why})")
-
-
-def dump_run_config(config: RunConfig) -> str:
-    return dump_yaml(config)
-
-
-#: Metrics tabled by ``compare`` for each scenario phase (name, unit): the descent metrics
-#: (after T_p, T_o) for descent scenarios, the landing metrics (after touchdown, after
-#: touchdown + T_d) for landing and mission scenarios. Machine-dependent numbers
-#: (``analysis.metrics.WALL_CLOCK_KEYS``) are never among them: ``comparison_markdown``
-#: lists them in a separate, labelled section.
-DESCENT_COMPARISON_METRICS = (
-    ("force_error_max", "N"), ("force_error_max_after_Tp", "N"),
-    ("velocity_error_max_after_Tp", "m/s"), ("observer_error_max_after_To", "N m"),
-    ("settling_time_force", "s"), ("torque_saturated_s", "s"), ("qp_failures", "-"),
-)
-LANDING_COMPARISON_METRICS = (
-    ("touchdown_time", "s"), ("touchdown_speed", "m/s"),
-    ("landing_force_error_max", "N"), ("force_error_at_touchdown_instant", "N"),
-    ("landing_force_error_max_after_Td", "N"), ("landing_velocity_max_after_Td", "m/s"),
-    ("meets_specs_after_Td", "-"), ("max_compression", "m"), ("stroke_exceeded", "-"),
-    ("settling_time_force", "s after touchdown"),
-    ("settling_time_velocity", "s after touchdown"), ("peak_support_force", "N"),
-    ("pressure_saturated_s", "s"), ("torque_saturated_s", "s"),
-    ("pam_left_valid_range", "-"), ("qp_failures", "-"), ("qp_failures_landing", "-"),
-)
-COMPARISON_METRICS = {"descent": DESCENT_COMPARISON_METRICS,
-                      "landing": LANDING_COMPARISON_METRICS,
-                      "mission": LANDING_COMPARISON_METRICS}
-
-#: Why a metric of :data:`COMPARISON_METRICS` can have no value (nan) in a run.
-EMPTY_METRIC_NOTES = {
-    "force_error_at_touchdown_instant": "no sample is logged at the touchdown instant: a "
-                                        "mission's touchdown falls between log samples",
-    "landing_force_error_max_after_Td": "the run ends before touchdown + T_d",
-    "landing_velocity_max_after_Td": "the run ends before touchdown + T_d",
-}
-
-#: Units of the wall-clock section of ``comparison_markdown``.
-WALL_CLOCK_UNITS = {"wall_time_s": "s", "realtime_factor": "-"}
-
-#: ``compare``'s disturbance when none is given, by phase: the paper compares the
-#: controllers in the descent under d2 (Figs. 6-7); other scenarios keep their own.
-COMPARE_DISTURBANCE = {"descent": "d2"}
-
-
-def compare_disturbance(name: str, disturbance: str | None = None) -> str | None:
-    """The disturbance ``compare`` runs scenario ``name`` with: ``disturbance`` if given,
-    else d2 for a descent scenario (the paper's Figs. 6-7) and None (the scenario's own:
-    none, or irregular for ``rejection-moon``) for a landing or mission scenario."""
-    if disturbance is not None:
-        return disturbance
-    check_choice("scenario", name, SCENARIOS)
-    return COMPARE_DISTURBANCE.get(SCENARIOS[name].phase)
 
 
 def compare(config: RunConfig, controllers=("pdtrc", "ffpid", "ofmpc"), *,
@@ -541,82 +238,10 @@ def compare(config: RunConfig, controllers=("pdtrc", "ffpid", "ofmpc"), *,
     return results, metrics
 
 
-def _cell(value) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, str):
-        return value
-    return f"{float(value):.4g}"
-
-
-def _has_value(value) -> bool:
-    """A value a reader can use: not missing and, for a number, finite."""
-    if value is None or isinstance(value, (bool, str)):
-        return value is not None
-    return math.isfinite(float(value))
-
-
-def comparison_markdown(config: RunConfig, metrics: dict, wall_clock: dict | None = None) -> str:
-    """Markdown tables of ``metrics`` (controller -> metrics dict) for ``config``'s phase.
-
-    The result rows are :data:`COMPARISON_METRICS` of the scenario's phase; a row no
-    controller has a value for (missing or nan) is left out and named in a note.
-    ``wall_clock`` (controller -> ``analysis.metrics.wall_clock_metrics``), if given, is
-    a separate section: those numbers depend on the machine, not on the model.
-    """
-    from sgo_drake.plotting import controller_label
-
-    names = list(metrics)
-    phase = SCENARIOS[config.scenario_name].phase
-    params = config.params
-    labels = [controller_label(n) for n in names]
-    if phase == "descent":
-        window = (f"descent metrics: after T_p = {params.descent.T_p:g} s (force, velocity), "
-                  f"after T_o = {params.observer.T_o:g} s (observer)")
-    else:
-        window = (f"{phase} metrics: over the samples after touchdown; after T_d = "
-                  f"{params.landing.T_d:g} s from touchdown (residuals); objectives "
-                  f"|F_p - F_s| <= {params.specs.eps_F:g} N, speeds <= "
-                  f"{params.specs.eps_v:g} m/s")
-    header = ["| metric | unit | " + " | ".join(labels) + " |",
-              "|---|---|" + "---|" * len(names)]
-    lines = [f"# {config.scenario_name}: {', '.join(labels)}",
-             "",
-             f"plant {config.plant}, disturbance {config.scenario.disturbance.kind}, "
-             f"{config.scenario.t_final:g} s simulated, integrator "
-             f"{config.scenario.simulator_config.integration_scheme}; {window}",
-             ""] + header
-    empty = []
-    for key, unit in COMPARISON_METRICS[phase]:
-        values = [metrics[name].get(key) for name in names]
-        if not any(_has_value(v) for v in values):
-            if any(key in metrics[name] for name in names):
-                empty.append(key)
-            continue
-        lines.append(f"| {key} | {unit} | " + " | ".join(_cell(v) for v in values) + " |")
-    if empty:
-        lines += ["", "No value for any controller (nan: not measurable in this run): "
-                  + ", ".join(f"{k} ({EMPTY_METRIC_NOTES[k]})" if k in EMPTY_METRIC_NOTES
-                              else k for k in empty) + "."]
-    if phase != "descent" and any(
-            _has_value(metrics[n].get("force_error_at_touchdown_instant")) for n in names):
-        lines += ["", "force_error_at_touchdown_instant is the sample logged at the "
-                  "touchdown instant itself, which landing_force_error_max does not count "
-                  "(it counts the samples after touchdown): see "
-                  "sgo_drake.analysis.landing_metrics."]
-    if wall_clock:
-        keys = list(dict.fromkeys(k for n in names for k in wall_clock.get(n, {})))
-        lines += ["", "## wall clock (machine-dependent)", "",
-                  "Measured by this machine's clock, not results of the model: they change "
-                  "from machine to machine and from run to run. qp_slow_solves counts QP "
-                  "solves slower than the control period.", ""] + header
-        for key in keys:
-            unit = WALL_CLOCK_UNITS.get(key, "s" if key.endswith("_s") or "_s_" in key
-                                        else "-")
-            lines.append(f"| {key} | {unit} | " + " | ".join(
-                _cell(wall_clock.get(n, {}).get(key)) for n in names) + " |")
-    return "\n".join(lines) + "\n"
+__all__ = ["RunConfig", "SCENARIOS", "ScenarioSpec", "DEFAULT_PLANT", "EXPERIMENT_NON_IDEALITIES",
+           "controllers_for", "default_run", "full_key", "override_sets", "apply_override",
+           "resolve_run", "read_yaml_text_as", "dump_run_config", "check_budget",
+           "landing_pam_law", "build", "run", "linearize", "snapshot_range",
+           "check_operating_time", "compare", "compare_disturbance", "comparison_markdown",
+           "COMPARISON_METRICS", "DESCENT_COMPARISON_METRICS", "LANDING_COMPARISON_METRICS",
+           "EMPTY_METRIC_NOTES", "WALL_CLOCK_UNITS", "COMPARE_DISTURBANCE"]
