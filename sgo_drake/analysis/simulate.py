@@ -169,14 +169,17 @@ class CompiledBackendFallback(UserWarning):
     """The compiled backend could not take a loop: it ran on the Python diagram."""
 
 
-def _python_state_index(diagram):
+def root_state_index_in(diagram):
+    """``index(system)``: where ``system``'s first continuous state sits in ``diagram``'s
+    continuous state vector (the Python diagram's counterpart of
+    :meth:`~sgo_drake.diagrams.compiled.CompiledLoop.root_state_index`)."""
     def index(system):
         return root_state_index(diagram, lambda ctx, values: system.GetMyMutableContextFromRoot(
             ctx).SetContinuousState(values), system.num_continuous_states())
     return index
 
 
-def _runnable(closed_loop, backend: str):
+def prepare_backend(closed_loop, backend: str):
     """(diagram, context, logger, state_index, info) of the backend that runs ``closed_loop``;
     a loop the compiled backend cannot take runs on the Python diagram, with a warning
     (one line) naming the system and why."""
@@ -186,7 +189,7 @@ def _runnable(closed_loop, backend: str):
     closed_loop.initialize(context)
     info = dict(backend="python")
     if backend == "python":
-        return diagram, context, closed_loop.logger, _python_state_index(diagram), info
+        return diagram, context, closed_loop.logger, root_state_index_in(diagram), info
     start = time.perf_counter()
     try:
         compiled = compile_loop(closed_loop)
@@ -194,7 +197,7 @@ def _runnable(closed_loop, backend: str):
         message = f"compiled backend: {err}; running the Python diagram"
         warnings.warn(message, CompiledBackendFallback, stacklevel=3)
         info["backend_note"] = message
-        return diagram, context, closed_loop.logger, _python_state_index(diagram), info
+        return diagram, context, closed_loop.logger, root_state_index_in(diagram), info
     # the compile (or cache hit) of this call: a ClosedLoop compiles once
     info.update(backend="compiled", compile_time_s=time.perf_counter() - start,
                 python_systems=dict(compiled.kept))
@@ -242,7 +245,7 @@ def simulate(closed_loop, t_final: float | None = None,
         raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
     budget.check_t_final(t_final, allow_long)
     check_backend(backend)
-    diagram, context, logger, state_index, backend_info = _runnable(closed_loop, backend)
+    diagram, context, logger, state_index, backend_info = prepare_backend(closed_loop, backend)
     simulator = Simulator(diagram, context)
     ApplySimulatorConfig(config, simulator)
     context.SetAccuracy(config.accuracy)

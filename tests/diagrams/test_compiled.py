@@ -108,12 +108,12 @@ def test_the_mission_touchdown_is_found_by_the_same_witness_to_1e9_s():
     assert [len(j) for j in jumps] == [1, 1]  # the phase switches once
     assert comp["phase"][-1] == 1.0
     # the switch time itself, read from each diagram's final context
-    from sgo_drake.analysis.simulate import _runnable
+    from sgo_drake.analysis.simulate import prepare_backend
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     times = []
     for backend in ("python", "compiled"):
-        diagram, context, *_ = _runnable(loop, backend)
+        diagram, context, *_ = prepare_backend(loop, backend)
         simulator = Simulator(diagram, context)
         ApplySimulatorConfig(config.scenario.simulator_config, simulator)
         context.SetAccuracy(config.scenario.simulator_config.accuracy)
@@ -163,9 +163,9 @@ def test_each_fused_law_comes_from_its_leaf_system_and_the_state_is_the_same():
 
 
 def _python_index(diagram, system):
-    from sgo_drake.analysis.simulate import _python_state_index
+    from sgo_drake.analysis.simulate import root_state_index_in
 
-    return _python_state_index(diagram)(system)
+    return root_state_index_in(diagram)(system)
 
 
 def test_a_loop_compiles_once_and_a_rebuilt_run_reuses_it():
@@ -242,7 +242,7 @@ def test_drake_symbolic_vector_system_without_state_aborts_in_a_continuous_diagr
     """Why each stateless fused law carries a constant dummy state: shown on the installed
     Drake in a subprocess (DRAKE_DEMAND aborts). When this test fails, Drake no longer
     aborts and the dummy state can go (``dummy_state`` in
-    sgo_drake.diagrams.compiled._add_fused_laws)."""
+    sgo_drake.diagrams.compiled.build._add_fused_laws)."""
     script = textwrap.dedent("""
         from pydrake.symbolic import Variable
         from pydrake.systems.framework import DiagramBuilder
