@@ -13,14 +13,25 @@ from pydrake.symbolic import min as _sym_min
 _SYMBOLIC = (Expression, Variable)
 
 
-def _like(chosen, other):
-    """``chosen``, carrying ``other``'s derivative layout when ``chosen`` is a bare float.
+def carrying(value, source):
+    """``value``, with ``source``'s derivative layout under AutoDiffXd (its value unchanged).
 
-    Drake 1.51's Linearize crashes (SIGSEGV) on an AutoDiffXd output with no derivatives,
-    so a branch that picks a constant (a limit, a zero force) must still be AutoDiffXd.
+    The one place of the laws' ``Linearize`` workaround. Drake's Linearize crashes
+    (SIGSEGV) on an output whose AutoDiffXd derivatives are empty, which a law gives when
+    it picks a constant (a limit, a zero force) or routes an input Linearize does not
+    differentiate; ``value + 0 source`` has ``source``'s derivatives, all zero. For floats
+    it is ``value`` itself, for an Expression the constant ``value``. ``tests/systems/test_scalar.py`` shows the
+    Drake behaviour, so it is clear when this can go.
     """
+    if isinstance(value, (int, float)) and isinstance(source, (int, float)):
+        return value
+    return value + 0.0 * source
+
+
+def _like(chosen, other):
+    """``chosen``, carrying ``other``'s derivative layout when ``chosen`` is a bare float."""
     if isinstance(chosen, (int, float)) and not isinstance(other, (int, float)):
-        return chosen + 0.0 * other
+        return carrying(chosen, other)
     return chosen
 
 

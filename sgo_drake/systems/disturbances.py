@@ -75,7 +75,7 @@ def drum_disturbance(kind: str, t, scale: float = 1.0):
     """
     _check_kind("drum_disturbance", kind)
     t = _as_time(t)
-    value = 0.0 * t
+    value = 0.0 * t  # zeros of t's shape and type (t may be a numpy array)
     for amplitude, f in DRUM_DISTURBANCES[kind]:
         value = value + amplitude * np.sin(2 * math.pi * f * t)
     return scale * value
@@ -85,7 +85,7 @@ def drum_disturbance_rate(kind: str, t, scale: float = 1.0):
     """Exact time derivative d_dot(t) [N m/s] of :func:`drum_disturbance`."""
     _check_kind("drum_disturbance_rate", kind)
     t = _as_time(t)
-    value = 0.0 * t
+    value = 0.0 * t  # zeros of t's shape and type (t may be a numpy array)
     for amplitude, f in DRUM_DISTURBANCES[kind]:
         w = 2 * math.pi * f
         value = value + amplitude * w * np.cos(w * t)
@@ -246,7 +246,7 @@ def IrregularForceDisturbance_(T):
         def value(self, t):
             """f(t) [N] (numpy-vectorised, or any scalar type)."""
             t = _as_time(t)
-            total = 0.0 * t
+            total = 0.0 * t  # zeros of t's shape and type
             for a, f, p in zip(self.amplitudes, self.frequencies, self.phases):
                 total = total + float(a) * np.sin(2 * math.pi * float(f) * t + float(p))
             return total
@@ -254,7 +254,7 @@ def IrregularForceDisturbance_(T):
         def rate(self, t):
             """f_dot(t) [N/s], the exact time derivative of :meth:`value`."""
             t = _as_time(t)
-            total = 0.0 * t
+            total = 0.0 * t  # zeros of t's shape and type
             for a, f, p in zip(self.amplitudes, self.frequencies, self.phases):
                 w = 2 * math.pi * float(f)
                 total = total + float(a) * w * np.cos(w * t + float(p))

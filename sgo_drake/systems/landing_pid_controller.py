@@ -214,7 +214,7 @@ def LandingPidController_(T):
         def pressure_unsaturated(self, context):
             """u0 - force_kp e_f - force_ki q - force_kd (e_f - z) / T_f [bar] (state only)."""
             g = self.gains
-            u = self.operating_point.u0 + 0.0 * self._state(context, self._iq)
+            u = self.operating_point.u0
             if self.has_integral:
                 u = u - g.force_ki * self._state(context, self._iq)
             if self.has_filter:
@@ -227,9 +227,8 @@ def LandingPidController_(T):
 
         def pressure_command(self, context):
             """clip(u_lin, u_min, u_max) [bar]."""
-            u = self.pressure_unsaturated(context)
-            zero = 0.0 * u
-            return clip(u, self.limits.u_min + zero, self.limits.u_max + zero)
+            return clip(self.pressure_unsaturated(context), self.limits.u_min,
+                        self.limits.u_max)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if not self.num_states:

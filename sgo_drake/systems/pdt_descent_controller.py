@@ -5,7 +5,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, RigParams
 from sgo_drake.systems._checks import expect_instances
-from sgo_drake._scalar import clip, ite, sign, smax
+from sgo_drake._scalar import carrying, clip, ite, sign, smax
 
 
 def _weights(controller: DescentControllerParams):
@@ -130,7 +130,7 @@ def PdTDescentController_(T):
             sgn = sign(w)
             tau1 = -self.c_p * (a * abs_w ** (1.0 - dl) + b * abs_w ** (1.0 + dl)) * sgn
             # At w = 0 the value is 0; the branch keeps AutoDiff derivatives finite there.
-            tau1 = ite(abs_w > 0, tau1, 0.0 * w)
+            tau1 = ite(abs_w > 0, tau1, carrying(0.0, w))
             return tau1 - ctl.k * sgn
 
         def tau_unsaturated(self, context):

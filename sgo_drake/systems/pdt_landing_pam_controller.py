@@ -12,21 +12,11 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import (ActuatorLimits, LandingControllerParams, OperatingPoint,
                               PamParams, RigParams, SupportParams)
-from sgo_drake._scalar import clip, ite, sign, smax
+from sgo_drake._scalar import carrying, clip, ite, sign, smax
 from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.landing_support import support_force
 
 PAM_LAW_INPUTS = ("x1", "x1_dot", "x2", "x2_dot")
-
-
-def _clip_keeping_derivatives(u, limits: ActuatorLimits):
-    """u clipped to [u_min, u_max]; a clipped AutoDiffXd keeps zero derivatives of u's size.
-
-    drake 1.51 ``Linearize`` crashes (SIGSEGV) on an output with empty derivatives, which
-    a bare float limit would give; ``limit + 0 u`` is the same number for every scalar.
-    """
-    zero = 0.0 * u
-    return clip(u, limits.u_min + zero, limits.u_max + zero)
 
 
 def static_sag(rig: RigParams, support: SupportParams, a_r: float) -> float:
@@ -180,9 +170,9 @@ def PdTLandingPamController_(T):
             abs_s = abs(s2)
             nonzero = abs_s > 0
             # a base of 1 where s2 = 0 keeps 0^(1 - eta_L/2) out of the AutoDiff chain rule
-            base = ite(nonzero, abs_s, 1.0 + 0.0 * s2)
+            base = ite(nonzero, abs_s, carrying(1.0, s2))
             term = self.gain * (ld.alpha * base ** lo + ld.beta * base ** hi) * sign(s2)
-            return ite(nonzero, term, 0.0 * s2)
+            return ite(nonzero, term, carrying(0.0, s2))
 
         def pressure_increment(self, context):
             """du of eq. (29) with R-13 [bar]."""
@@ -205,7 +195,8 @@ def PdTLandingPamController_(T):
 
         def pressure_command(self, context):
             """u0 + du clipped to [u_min, u_max] [bar]."""
-            return _clip_keeping_derivatives(self.pressure_unsaturated(context), self.limits)
+            return clip(self.pressure_unsaturated(context), self.limits.u_min,
+                        self.limits.u_max)
 
         # -- outputs ------------------------------------------------------------------
 
@@ -313,8 +304,8 @@ def ForceTrackingPamController_(T):
             xpd = self.x1_dot_port.Eval(context)[0] - self.x2_dot_port.Eval(context)[0]
             a = p.f1 + p.b11 * xpd + p.b21 * xpd ** 2 + p.k11 * x_p + p.k21 * x_p ** 2
             b = self.pressure_gain(x_p, xpd)
-            b = ite(abs(b) < MIN_PRESSURE_GAIN, MIN_PRESSURE_GAIN + 0.0 * b, b)
-            return _clip_keeping_derivatives((self.force_setpoint - a) / b, self.limits)
+            b = ite(abs(b) < MIN_PRESSURE_GAIN, MIN_PRESSURE_GAIN, b)
+            return clip((self.force_setpoint - a) / b, self.limits.u_min, self.limits.u_max)
 
         def _calc_pressure_command(self, context, output):
             output.SetAtIndex(0, self.pressure_command(context))

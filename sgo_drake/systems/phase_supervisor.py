@@ -7,7 +7,7 @@ from pydrake.systems.framework import (EventStatus, LeafSystem_, UnrestrictedUpd
                                        WitnessFunctionDirection)
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from sgo_drake._scalar import ite
+from sgo_drake._scalar import carrying, ite
 
 PHASE_SUPERVISOR_MODES = ("witness", "input", "detect")
 
@@ -152,22 +152,18 @@ def PhaseSupervisor_(T):
         def _phase_value(self, context):
             return context.get_discrete_state(self.phase_state_index).GetAtIndex(0)
 
-        def _zero(self, context):
-            """0 in ``witness`` mode, ``0 * phase_command`` in ``input`` mode.
-
-            Added to every output so that, under AutoDiffXd, an output carries the
-            derivative vector of ``phase_command`` even when the routed input is a
-            constant: drake 1.51 ``Linearize`` crashes (SIGSEGV) on an output whose
-            derivatives are empty. For floats and Expressions it is an exact 0.
-            """
+        def _carrying_phase_command(self, context, value):
+            """``value``; in ``input`` mode carrying ``phase_command``'s derivatives
+            (:func:`~sgo_drake._scalar.carrying`), so that every output has some even when
+            the routed inputs are constants."""
             if self.mode in WITNESS_MODES:
-                return 0.0
-            return 0.0 * self.phase_command_port.Eval(context)[0]
+                return value
+            return carrying(value, self.phase_command_port.Eval(context)[0])
 
         def phase(self, context):
             """0 (descent) or 1 (landing) in this system's context (any scalar in ``input``)."""
-            return ite(self._landing_condition(context), float(LANDING),
-                       float(DESCENT)) + self._zero(context)
+            return self._carrying_phase_command(
+                context, ite(self._landing_condition(context), float(LANDING), float(DESCENT)))
 
         def touchdown_time(self, context):
             """Time of the switch [s], or None before it (``witness`` mode only)."""
@@ -223,8 +219,9 @@ def PhaseSupervisor_(T):
         # -- outputs ------------------------------------------------------------------
 
         def _route(self, context, descent_port, landing_port):
-            return ite(self._landing_condition(context), landing_port.Eval(context)[0],
-                       descent_port.Eval(context)[0]) + self._zero(context)
+            return self._carrying_phase_command(
+                context, ite(self._landing_condition(context), landing_port.Eval(context)[0],
+                             descent_port.Eval(context)[0]))
 
         def _calc_tau(self, context, output):
             output.SetAtIndex(0, self._route(context, self.tau_descent_port,

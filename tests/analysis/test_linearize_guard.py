@@ -1,8 +1,10 @@
-"""The one Drake workaround of the linearisation, and the Drake behaviour behind it.
+"""The diagram-level Drake workaround of the linearisation, and the Drake behaviour behind it.
 
 Drake's ``Linearize`` crashes the interpreter (SIGSEGV) on an exported output that depends
 on neither state nor input; every analysis output vector therefore carries a last *guard*
-element (``taps.export_signals``), which ``linearize(..., guarded=True)`` drops."""
+element (``taps.export_signals``), which ``linearize(..., guarded=True)`` drops. The laws'
+side of the same Drake behaviour is ``sgo_drake._scalar.carrying``
+(``tests/systems/test_scalar.py``)."""
 
 import signal
 import subprocess

@@ -1,0 +1,79 @@
+"""``sgo_drake._scalar``: one law for every scalar type, and the one Linearize workaround.
+
+:func:`~sgo_drake._scalar.carrying` gives a constant picked by a law (a limit, a zero
+branch, a routed constant input) its source's AutoDiffXd derivative layout. The first test
+shows the Drake behaviour that needs it: ``Linearize`` of a system whose output has empty
+derivatives kills the interpreter (SIGSEGV). When that test fails, the installed Drake no
+longer crashes, and ``carrying`` (with ``_like`` and the PhaseSupervisor's use) can go.
+"""
+
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.symbolic import Expression, Variable
+
+from sgo_drake._scalar import carrying, clip, ite, smax
+
+SCRIPT = textwrap.dedent("""
+    import sys
+    from pydrake.systems.framework import LeafSystem_
+    from pydrake.systems.primitives import Linearize
+    from pydrake.systems.scalar_conversion import TemplateSystem
+    from sgo_drake._scalar import carrying
+
+    CARRY = sys.argv[1] == "carrying"
+
+    @TemplateSystem.define("Limit_")
+    def Limit_(T):
+        class Impl(LeafSystem_[T]):
+            def _construct(self, converter=None):
+                LeafSystem_[T].__init__(self, converter=converter)
+                self.u = self.DeclareVectorInputPort("u", 1)
+                self.DeclareVectorOutputPort("y", 1, self._calc)
+
+            def _construct_copy(self, other, converter=None):
+                Impl._construct(self, converter=converter)
+
+            def _calc(self, context, output):  # the law sits at its limit 2.0
+                u = self.u.Eval(context)[0]
+                output.SetAtIndex(0, carrying(2.0, u) if CARRY else 2.0)
+        return Impl
+
+    system = Limit_[None]()
+    context = system.CreateDefaultContext()
+    system.get_input_port().FixValue(context, [5.0])
+    print("D =", Linearize(system, context).D().tolist())
+""")
+
+
+def _run(mode):
+    return subprocess.run([sys.executable, "-c", SCRIPT, mode], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_drake_linearize_crashes_on_an_output_with_empty_derivatives_and_carrying_fixes_it():
+    bare = _run("bare")
+    assert bare.returncode == -signal.SIGSEGV and "D =" not in bare.stdout
+    carried = _run("carrying")
+    assert carried.returncode == 0 and "D = [[0.0]]" in carried.stdout, carried.stderr
+
+
+def test_carrying_keeps_the_value_and_takes_the_source_layout():
+    source = AutoDiffXd(3.0, [1.0, 2.0])
+    got = carrying(2.0, source)
+    assert got.value() == 2.0 and list(got.derivatives()) == [0.0, 0.0]
+    assert carrying(2.0, 3.0) == 2.0 and isinstance(carrying(2.0, 3.0), float)
+    x = Variable("x")
+    assert float(carrying(2.0, Expression(x)).Evaluate()) == 2.0  # an exact 2, no x
+
+
+@pytest.mark.parametrize("law", [lambda u: clip(u, -1.0, 1.0), lambda u: smax(u, 1.0),
+                                 lambda u: ite(u > 10.0, u, 1.0)])
+def test_a_law_that_picks_a_constant_still_carries_derivatives(law):
+    got = law(AutoDiffXd(-5.0, [1.0, 0.0]))  # each law picks its constant at u = -5
+    assert isinstance(got, AutoDiffXd) and got.derivatives().size == 2
+    assert list(got.derivatives()) == [0.0, 0.0]
