@@ -20,15 +20,16 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 from sgo_drake.params import (ActuatorLimits, LandingOfMpcParams, OperatingPoint, RigParams,
                               SupportParams)
 from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
-from sgo_drake.systems.of_mpc_controller import _ESTIMATE, _SOLVERS, _STATS, MpcLeafSystem
+from sgo_drake.systems.of_mpc_controller import (ESTIMATE_GROUP, QP_SOLVERS, STATS_GROUP,
+                                                 MpcLeafSystem)
 from sgo_drake.systems.of_mpc_controller import STAT_NAMES  # noqa: F401 (re-exported)
 from sgo_drake.systems.of_mpc_controller import default_osqp_options as _osqp_options
 from sgo_drake.systems.pdt_landing_pam_controller import static_sag
 
 
 # Layout of the discrete state.
-# group 0 (_ESTIMATE): x_hat (n, see STATE_NAMES), the held [tau, u], initialised (0/1);
-# group 1 (_STATS): the QP bookkeeping of STAT_NAMES, shared with the descent OF-MPC
+# group 0 (ESTIMATE_GROUP): x_hat (n, see STATE_NAMES), the held [tau, u], initialised (0/1);
+# group 1 (STATS_GROUP): the QP bookkeeping of STAT_NAMES, shared with the descent OF-MPC
 STATE_NAMES = ("x1", "x1_dot", "x2", "x2_dot", "d", "d_load")  # deviations, see the model
 LAG_STATE_NAME = "u"  # the 7th state with a valve lag: the acting pressure (deviation)
 #: Rows of the cost output o = C_cost z + D_cost v.
@@ -421,7 +422,7 @@ class LandingMpcController(MpcLeafSystem):
         self.lower, self.upper = lo[:m], hi[:m]
         self.bounds = self.prog.AddBoundingBoxConstraint(lo / self.input_scale,
                                                          hi / self.input_scale, self.W)
-        self.solver = _SOLVERS[mpc.solver]()
+        self.solver = QP_SOLVERS[mpc.solver]()
         if not self.solver.available():
             raise RuntimeError(f"{name}: solver {mpc.solver!r} is not available in this "
                                "Drake build")
@@ -527,6 +528,6 @@ class LandingMpcController(MpcLeafSystem):
             stats[4] = max(stats[4], wall)
         else:  # bumpless: follow what is applied
             command = applied + np.array([self.rest.tau_star, self.rest.u0])
-        discrete_state.get_mutable_vector(_ESTIMATE).SetFromVector(
+        discrete_state.get_mutable_vector(ESTIMATE_GROUP).SetFromVector(
             np.concatenate([z, command, [1.0]]))
-        discrete_state.get_mutable_vector(_STATS).SetFromVector(stats)
+        discrete_state.get_mutable_vector(STATS_GROUP).SetFromVector(stats)

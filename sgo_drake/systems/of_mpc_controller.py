@@ -22,11 +22,11 @@ from sgo_drake.params import OfMpcParams
 from sgo_drake.params import ActuatorLimits, RigParams
 from sgo_drake.systems._checks import expect_instances
 
-_SOLVERS = {"clarabel": ClarabelSolver, "osqp": OsqpSolver}
+QP_SOLVERS = {"clarabel": ClarabelSolver, "osqp": OsqpSolver}
 
 # Layout of the discrete state.
-_ESTIMATE = 0  # group 0: [omega_hat (rad/s), d_hat (N m), tau (N m)]
-_STATS = 1  # group 1: the QP bookkeeping below
+ESTIMATE_GROUP = 0  # group 0: [omega_hat (rad/s), d_hat (N m), tau (N m)]
+STATS_GROUP = 1  # group 1: the QP bookkeeping below
 STAT_NAMES = ("qp_solves", "qp_failures", "qp_slow_solves", "qp_solve_time",
               "qp_solve_time_max", "qp_bound_violation_max")
 
@@ -158,7 +158,7 @@ class MpcLinearLaw:
 
 class MpcLeafSystem(LeafSystem):
     """What the descent and the landing OF-MPC share: the discrete state in two groups
-    (``_ESTIMATE``: the estimate and the held command; ``_STATS``: the QP bookkeeping of
+    (``ESTIMATE_GROUP``: the estimate and the held command; ``STATS_GROUP``: the QP bookkeeping of
     :data:`STAT_NAMES`), one periodic update, and the QP counters as output ports."""
 
     def _declare_mpc_state(self, estimate0, period: float, update) -> set:
@@ -166,7 +166,7 @@ class MpcLeafSystem(LeafSystem):
         estimate's ticket set (for the ports computed from it)."""
         est_index = self.DeclareDiscreteState(np.asarray(estimate0, float))
         stats_index = self.DeclareDiscreteState(np.zeros(len(STAT_NAMES)))
-        assert (int(est_index), int(stats_index)) == (_ESTIMATE, _STATS)
+        assert (int(est_index), int(stats_index)) == (ESTIMATE_GROUP, STATS_GROUP)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, update)
         self._stats_ticket = self.discrete_state_ticket(stats_index)
         return {self.discrete_state_ticket(est_index)}
@@ -181,7 +181,7 @@ class MpcLeafSystem(LeafSystem):
 
     @staticmethod
     def _estimate(context):
-        return context.get_discrete_state(_ESTIMATE).get_value()
+        return context.get_discrete_state(ESTIMATE_GROUP).get_value()
 
     def solve_qp(self, gradient):
         """Solve the QP with this period's linear cost ``gradient`` by the solver.
@@ -232,7 +232,7 @@ class MpcLeafSystem(LeafSystem):
 
     @staticmethod
     def _stats(context):
-        return context.get_discrete_state(_STATS).get_value()
+        return context.get_discrete_state(STATS_GROUP).get_value()
 
     def qp_statistics(self, context) -> dict:
         """The QP bookkeeping in ``context`` (this system's), by :data:`STAT_NAMES`."""
@@ -382,7 +382,7 @@ class OutputFeedbackMpcController(MpcLeafSystem):
         self.linear_cost = self.prog.AddLinearCost(np.zeros(N), 0.0, self.U)
         self.bounds = self.prog.AddBoundingBoxConstraint(limits.tau_min, limits.tau_max,
                                                          self.U)
-        self.solver = _SOLVERS[mpc.solver]()
+        self.solver = QP_SOLVERS[mpc.solver]()
         if not self.solver.available():
             raise RuntimeError(f"OutputFeedbackMpcController: solver {mpc.solver!r} is not "
                                f"available in this Drake build")
@@ -408,7 +408,7 @@ class OutputFeedbackMpcController(MpcLeafSystem):
                           tau: float | None = None) -> None:
         """Set the estimate and the held command in this system's ``context``."""
         tau = self.initial_torque if tau is None else tau
-        context.get_mutable_discrete_state(_ESTIMATE).SetFromVector([omega_hat, d_hat, tau])
+        context.get_mutable_discrete_state(ESTIMATE_GROUP).SetFromVector([omega_hat, d_hat, tau])
 
     # -- the law ------------------------------------------------------------------------
 
@@ -454,8 +454,8 @@ class OutputFeedbackMpcController(MpcLeafSystem):
         stats[2] += wall > self.period
         stats[3] = wall
         stats[4] = max(stats[4], wall)
-        discrete_state.get_mutable_vector(_ESTIMATE).SetFromVector([x_hat[0], x_hat[1], tau])
-        discrete_state.get_mutable_vector(_STATS).SetFromVector(stats)
+        discrete_state.get_mutable_vector(ESTIMATE_GROUP).SetFromVector([x_hat[0], x_hat[1], tau])
+        discrete_state.get_mutable_vector(STATS_GROUP).SetFromVector(stats)
 
     # -- outputs ------------------------------------------------------------------------
 
