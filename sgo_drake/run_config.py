@@ -32,7 +32,7 @@ class RunConfig:
         if self.scenario_name not in SCENARIOS:
             raise ValueError(f"scenario = {self.scenario_name!r} is invalid: allowed values "
                              f"are {', '.join(SCENARIOS)}")
-        from sgo_drake.diagrams.landing import PAM_LAWS
+        from sgo_drake.diagrams.landing_controllers import PAM_LAWS
         from sgo_drake.diagrams.plant import PLANT_VARIANTS
 
         phase = SCENARIOS[self.scenario_name].phase
@@ -49,8 +49,7 @@ class RunConfig:
 
 def controllers_for(phase: str) -> list:
     """Controller names valid for a phase (a mission needs both registries)."""
-    from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS
-    from sgo_drake.diagrams.landing import LANDING_CONTROLLERS
+    from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS, LANDING_CONTROLLERS
 
     if phase == "descent":
         return sorted(DESCENT_CONTROLLERS)

@@ -149,7 +149,7 @@ def linearize(config: RunConfig, break_signal: str = "tau", t_operating: float |
     from sgo_drake.analysis.landing_linear import LANDING_BREAK_SIGNALS, analyse_phase_loop
     from sgo_drake.analysis.linear import (BREAK_SIGNALS, DEFAULT_OPERATING_TIME,
                                            LinearizationError)
-    from sgo_drake.diagrams.landing import check_full_plant
+    from sgo_drake.diagrams.wiring import check_full_plant
     from sgo_drake.diagrams.mission import FIXED_PHASES
 
     kind = SCENARIOS[config.scenario_name].phase

@@ -320,11 +320,12 @@ def loop_analysis(controller: str, plant: str, break_signal: str, freq, loop_mod
         response_model=response_model, disturbance=disturbance)
 
 
-def analyse_loop(params, scenario, controller: str = "pdtrc", plant: str = "reduced", *,
+def analyse_loop(params, scenario, controller="pdtrc", plant: str = "reduced", *,
                  break_signal: str = "tau", t: float = 0.2, freq=None,
                  applied_torque: str = "plant", nominal=None) -> LoopAnalysis:
     """Linearise the descent loop at the snapshot ``t`` and compute its loop analysis.
 
+    ``controller``: a descent kind's name or config, as :func:`build_descent` takes.
     Closed-loop model: inputs ``tau_in``, ``d``, ``d_load``; outputs ``omega_error``,
     ``velocity_error``, ``force_error``, ``tau`` (and ``d_hat``). Loop model: ``L``
     broken at ``break_signal``. The OF-MPC gives discrete models (``dt = h``).
@@ -333,10 +334,10 @@ def analyse_loop(params, scenario, controller: str = "pdtrc", plant: str = "redu
     from sgo_drake.diagrams.descent import build_descent
 
     closed = analysis_loop(build_descent(params, scenario, controller, plant, nominal=nominal))
-    if controller != "ofmpc":  # refuse a sampled loop before simulating it
+    if closed.controller != "ofmpc":  # refuse a sampled loop before simulating it
         check_linearizable(closed.diagram, closed.create_context())
     ctx = snapshot(closed, t)
-    inputs, outputs = closed_loop_signals(controller)
+    inputs, outputs = closed_loop_signals(closed.controller)
     cl_model = linearize_closed_loop(closed, ctx, inputs, outputs,
                                      applied_torque=applied_torque)
     loop_model = loop_transfer_model(closed, ctx, break_signal, applied_torque=applied_torque)

@@ -59,8 +59,9 @@ from sgo_drake.analysis.linear import (DiscreteStateError, LinearizationError, L
                                        check_linearizable, continuous_states_by_path,
                                        eval_port, linearize_plant, linearize_rebuilt,
                                        loop_transfer_from, snapshot, trim)
-from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LANDING_TAP_POINTS, PAM_LAWS,
-                                        build_landing, landing_rest_state)
+from sgo_drake.diagrams.controllers import LANDING_CONTROLLERS
+from sgo_drake.diagrams.landing import LANDING_TAP_POINTS, build_landing, landing_rest_state
+from sgo_drake.diagrams.landing_controllers import PAM_LAWS
 from sgo_drake.diagrams.mission import FIXED_PHASES, build_mission
 from sgo_drake.diagrams.plant import set_plant_state
 from sgo_drake.diagrams.taps import Taps
@@ -137,8 +138,8 @@ def landing_analysis_loop(loop, inputs=(), outputs=(), break_signal: str | None 
     notes = list(loop.notes)
     true = noise_free_params(loop.params, notes)
     nominal = true if args["nominal"] is None else args["nominal"]
-    nominal = smooth_landing_nominal(nominal, loop.controller, args["pam_law"], boundary_layer,
-                                     notes)
+    pam_law = getattr(loop.controllers["landing"], "pam_law", "pdt")
+    nominal = smooth_landing_nominal(nominal, loop.controller, pam_law, boundary_layer, notes)
     if loop.phase == "mission":
         notes.append(f"mission diagram with the PhaseSupervisor in input mode, phase fixed "
                      f"at {fixed_phase!r} ({FIXED_PHASES[fixed_phase]})")

@@ -8,7 +8,6 @@ hold discretisation, and the OF-MPC linearised through its unconstrained first m
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -105,14 +104,13 @@ OFMPC_OUTPUTS = ("tau", "tau_command", "omega_hat", "d_hat")
 def _ofmpc_parts(params, scenario, plant, nominal, inputs, outputs, break_signal,
                  applied_torque, closed_loop, context):
     """(law, continuous plant model, its outputs, notes, t0, allowed inputs) of the OF-MPC."""
+    from sgo_drake.diagrams.baseline_controllers import ofmpc_run_params
     from sgo_drake.systems.of_mpc_controller import OutputFeedbackMpcController
 
     check_applied_torque(applied_torque)
     nominal = params if nominal is None else nominal
-    mpc = nominal.ofmpc
-    if nominal.sensors.omega_noise_std > mpc.omega_noise_std:  # as add_ofmpc
-        mpc = dataclasses.replace(mpc, omega_noise_std=nominal.sensors.omega_noise_std)
-    law = OutputFeedbackMpcController(nominal.rig, mpc, nominal.limits).unconstrained_gain()
+    law = OutputFeedbackMpcController(nominal.rig, ofmpc_run_params(nominal),
+                                      nominal.limits).unconstrained_gain()
     v_name = "tau" if break_signal == "tau" else "tau_in"
     allowed = (v_name, "d", "d_load")
     for name in inputs:

@@ -6,7 +6,7 @@
     plant --> [noise] --> measured omega, F_p --> controller (and its observer)
     plant omega_dot, or FilteredDerivative(measured omega) --> observer
 
-The controller is looked up by name in ``DESCENT_CONTROLLERS``. The full plant holds the
+The controller is a kind of :mod:`sgo_drake.diagrams.registry` (by name, or its config). The full plant holds the
 PAM at the constant pressure u0 throughout the descent. The shared pieces (disturbances,
 sensors, torque path) are :mod:`sgo_drake.diagrams.wiring`'s.
 """
@@ -16,14 +16,14 @@ from __future__ import annotations
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.diagrams.controllers import DESCENT_CONTROLLERS, ControllerInputs
+from sgo_drake.diagrams.controllers import ControllerInputs, add_controller, controller_config
 from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_rig_inputs, add_torque_to_rig,
                                        check_builder_args, check_not_resting)
-from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
+from sgo_drake.params import Scenario, SgoParams, operating_point
 from sgo_drake.systems.descent_reference import DescentReference
 
 #: Tap points of the descent builder: point -> its injection's name.
@@ -40,7 +40,8 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     Args:
         params: the true rig (the plant).
         scenario: gravity target, drop height, disturbance, time span, integrator.
-        controller: a name in ``DESCENT_CONTROLLERS`` (``pdtrc``, and the baselines).
+        controller: a name in ``DESCENT_CONTROLLERS`` (``pdtrc``, and the baselines), or a
+            descent :class:`~sgo_drake.diagrams.registry.ControllerConfig`.
         plant: ``reduced`` (paper eq. 7) or ``full`` (the two-DOF rig).
         nominal: the controllers' model; the true ``params`` if None.
         log_period: sampling period of the logged signals (s).
@@ -64,7 +65,7 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     build_args = dict(params=params, scenario=scenario, controller=controller, plant=plant,
                       nominal=nominal, log_period=log_period, taps=taps, meshcat=meshcat)
     check_builder_args("build_descent", params, scenario, nominal, taps, TAPS_TYPES)
-    check_choice("controller", controller, sorted(DESCENT_CONTROLLERS))
+    config = controller_config("descent", controller)
     check_not_resting(scenario, "descent")
     nominal = params if nominal is None else nominal
     a_r = scenario.a_r
@@ -84,12 +85,13 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     reference = {name: ref.GetOutputPort(name)
                  for name in ("omega_ref", "omega_ref_dot", "force_ref")}
     ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
-                          reference=reference, sample_period=period)
-    ports = DESCENT_CONTROLLERS[controller](ci)
+                          operating_point=operating_point(nominal, a_r), reference=reference,
+                          sample_period=period)
+    ports = add_controller(config, ci)
     systems.update(ports.systems)
     hold = 0.0 if ports.holds_output else period
     tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, systems, taps,
-                            ports.tau_applied_inputs)
+                            ports.fed("tau_applied"))
 
     signals = SignalSet()
     for name in ("x1", "x1_dot", "omega", "omega_dot", "x2", "x2_dot", "F_p", "F_g"):
@@ -116,16 +118,16 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     taps.finish(ph.outputs["omega"])
 
     diagram = builder.Build()
-    diagram.set_name(f"descent_{scenario.target}_{controller}_{plant}"
+    diagram.set_name(f"descent_{scenario.target}_{config.name}_{plant}"
                      + ("" if taps is NO_TAPS else "_taps"))
     if scenario.start == "hang":  # released from a static 1 g hang at u0
         initial = hang_at_1g(params, scenario.h, op.u0)
     else:
         initial = descent_equilibrium(params, a_r, scenario.h)
-    return ClosedLoop(diagram=diagram, params=params, scenario=scenario, controller=controller,
+    return ClosedLoop(diagram=diagram, params=params, scenario=scenario, controller=config.name,
                       plant=ph, logger=logger, signal_names=signals.names,
                       initial_state=initial, systems=systems, nominal=nominal,
                       taps=None if taps is NO_TAPS else taps,
                       input_values=taps.initializers(diagram), builder=build_descent,
-                      build_args=build_args, operating_point=operating_point(nominal, a_r),
-                      tap_points=dict(DESCENT_TAP_POINTS))
+                      build_args=build_args, operating_point=ci.operating_point,
+                      tap_points=dict(DESCENT_TAP_POINTS), controllers={"descent": config})

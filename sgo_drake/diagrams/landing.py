@@ -8,39 +8,29 @@ down at the touchdown speed ``sqrt(2 a_r h)``, PAM at ``x_p0`` and ``u0``)::
                        --> pressure command (clipped to [u_min, u_max] by the law)
                            --> [ZeroOrderHold] --> plant pressure_command
 
-The controller is looked up by name in ``LANDING_CONTROLLERS``
-(:func:`register_landing_controller` adds one):
-
-- ``pdtrc`` (the paper's): impedance motor law (eqs. 24-26) with ``d_hat`` from the PdT
-  observer in its load-cell form, and a PAM law chosen by ``pam_law``: ``pdt`` (the PdT
-  sliding-mode law, eqs. 27-29), ``force_tracking`` (inverts f_y for ``F_p = F_s``) or
-  ``constant`` (``u0``).
-- ``ofmpc``: a linear MPC of the landing (``LandingMpcController``), parameters
-  ``params.landing_ofmpc``.
-- ``ffpid``: PID on the force error for the PAM plus PD on the PAM slack and the
-  feedforward ``r F_p`` for the motor (``LandingPidController``), parameters
-  ``params.landing_ffpid`` (``LandingFfPidParams()`` until then).
+The controller is a landing kind, given by name or as its config: ``pdtrc`` (the
+paper's: impedance motor law, eqs. 24-26, and the PAM law ``pam_law``), ``ofmpc`` or
+``ffpid`` (``landing_controllers.py``); declaring a
+:class:`~sgo_drake.diagrams.registry.ControllerConfig` adds one.
 
 Torque saturation and the zero-order hold (``sensors.sample_period > 0``) are the shared
 wiring's (:func:`~sgo_drake.diagrams.wiring.add_torque_to_rig`); the pressure is clipped
 by each PAM law and held like the torque (:func:`~sgo_drake.diagrams.wiring.add_hold`).
 
-The same adders serve :func:`sgo_drake.diagrams.mission.build_mission`, which routes
+The same kinds serve :func:`sgo_drake.diagrams.mission.build_mission`, which routes
 them through a ``PhaseSupervisor``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, field
 
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.diagrams.controllers import add_observer
+from sgo_drake.diagrams.controllers import ControllerInputs, add_controller, controller_config
+from sgo_drake.diagrams.landing_controllers import PAM_LAWS
 from sgo_drake.diagrams.loop import ClosedLoop
-from sgo_drake.diagrams.registry import LANDING_CONTROLLERS
 from sgo_drake.diagrams.plant import PlantState, add_plant
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
@@ -49,17 +39,9 @@ from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
                                        add_torque_to_rig, check_builder_args,
                                        check_full_plant, log_measured_signals,
                                        log_plant_signals)
-from sgo_drake.params import check_choice, LandingFfPidParams, LandingOfMpcParams
-from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
-from sgo_drake.systems.impedance_motor_controller import ImpedanceMotorController
-from sgo_drake.systems.landing_mpc_controller import LandingMpcController
-from sgo_drake.systems.landing_pid_controller import LandingPidController
-from sgo_drake.systems.pdt_landing_pam_controller import (ForceTrackingPamController,
-                                                          PdTLandingPamController, static_sag)
-from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance
-
-#: PAM laws of the ``pdtrc`` landing controller.
-PAM_LAWS = ("pdt", "force_tracking", "constant")
+from sgo_drake.params import Scenario, SgoParams, check_choice, operating_point
+from sgo_drake.systems.pdt_landing_pam_controller import static_sag
+from sgo_drake.systems._checks import expect_instance
 
 #: Initial states of a landing run (``build_landing(start=...)``).
 LANDING_STARTS = ("touchdown", "rest")
@@ -67,201 +49,6 @@ LANDING_STARTS = ("touchdown", "rest")
 #: Tap points of the landing and mission builders: point -> its injection's name.
 LANDING_TAP_POINTS = {"d": "d", "d_load": "d_load", "force": "n_force", "tau": "tau_in",
                       "pressure": "u_in"}
-
-
-# --------------------------------------------------------------------------------------
-# The registry.
-
-
-@dataclass
-class LandingControllerInputs:
-    """What a landing controller may connect to.
-
-    ``measured`` holds the sensor ports (noisy where noise is on): ``omega``,
-    ``omega_dot``, ``F_p``, ``x1``, ``x1_dot``, ``x2``, ``x2_dot``. ``params`` is the
-    controller's nominal model; ``operating_point`` the nominal PAM operating point of the
-    gravity target (``F_s``, ``u0``, ``K_a``, ``K_b``, ``K_c``). ``observer`` is an
-    already-built load-cell PdT observer to reuse (the mission shares one between the
-    phases), or None to add one. ``initial_state`` is the rig state at touchdown the
-    controller may start from (a landing-only run), or None (a mission: the controller's
-    state runs from the start of the descent).
-    """
-
-    builder: object
-    params: SgoParams
-    a_r: float
-    operating_point: OperatingPoint
-    measured: dict
-    sample_period: float = 0.0
-    pam_law: str = "pdt"
-    observer: object = None
-    initial_state: PlantState | None = None
-
-
-@dataclass
-class LandingControllerPorts:
-    """What a landing controller gives back to the builder."""
-
-    tau_command: object  # output port, N m, before saturation
-    pressure_command: object  # output port, bar, already clipped to [u_min, u_max]
-    tau_applied_inputs: list = field(default_factory=list)  # inputs fed the applied torque
-    pressure_applied_inputs: list = field(default_factory=list)  # ... the applied pressure
-    phase_inputs: list = field(default_factory=list)  # inputs fed the phase (0 or 1)
-    logged: dict = field(default_factory=dict)  # extra signals to log, name -> port
-    systems: dict = field(default_factory=dict)  # its systems, by role
-    holds_output: bool = False  # a discrete controller: the builder adds no zero-order hold
-    initializers: list = field(default_factory=list)  # fn(root_context) at initialisation
-
-
-#: :meth:`~sgo_drake.diagrams.registry.ControllerRegistry.register` of the landing registry.
-register_landing_controller = LANDING_CONTROLLERS.register
-
-
-def add_load_cell_observer(builder, params: SgoParams, measured: dict, sample_period: float,
-                           name: str = "pdt_observer"):
-    """The PdT observer (eq. 15) in its load-cell form, wired to the measurements.
-
-    Its ``tau_applied`` input is left for the builder (the applied torque). Raises
-    ValueError if ``sample_period`` (``sensors.sample_period``) is past the sampled
-    observer's stability bound.
-    """
-    expect_instance("add_load_cell_observer", "params", params, SgoParams)
-    return add_observer(builder, params, measured, sample_period, "load_cell", name)
-
-
-def _connect_states(builder, measured: dict, system) -> None:
-    for name in ("x1", "x1_dot", "x2", "x2_dot"):
-        builder.Connect(measured[name], system.GetInputPort(name))
-
-
-def add_pam_law(builder, params: SgoParams, op: OperatingPoint, measured: dict, pam_law: str,
-                name: str = "pam_law"):
-    """The PAM pressure law ``pam_law`` (one of :data:`PAM_LAWS`). Returns (system, logged)."""
-    expect_instance("add_pam_law", "params", params, SgoParams)
-    expect_instance("add_pam_law", "op", op, OperatingPoint, hint=OPERATING_POINT_HINT)
-    if pam_law == "pdt":
-        law = builder.AddNamedSystem(name, PdTLandingPamController(
-            params.rig, params.landing, params.support, params.limits, op,
-            boundary_layer=params.landing.boundary_layer))
-        _connect_states(builder, measured, law)
-        logged = {"s2": law.GetOutputPort("sliding_variable"),
-                  "u_unsaturated": law.GetOutputPort("pressure_unsaturated")}
-        return law, logged
-    if pam_law == "force_tracking":
-        law = builder.AddNamedSystem(name, ForceTrackingPamController(
-            params.pam, params.limits, op.F_s))
-        _connect_states(builder, measured, law)
-        return law, {}
-    if pam_law == "constant":
-        u0 = min(max(op.u0, params.limits.u_min), params.limits.u_max)
-        return builder.AddNamedSystem(name, ConstantVectorSource([u0])), {}
-    raise ValueError(f"pam_law = {pam_law!r} is invalid: allowed values are "
-                     f"{', '.join(PAM_LAWS)}")
-
-
-@register_landing_controller("pdtrc")
-def add_landing_pdtrc(ci: LandingControllerInputs) -> LandingControllerPorts:
-    """Impedance motor law (eq. 26) with the load-cell PdT observer, and the PAM law
-    ``ci.pam_law`` (``pdt``: eq. 29)."""
-    b = ci.builder
-    p = ci.params
-    observer = ci.observer
-    tau_applied = []
-    if observer is None:
-        observer = add_load_cell_observer(b, p, ci.measured, ci.sample_period,
-                                          name="landing_observer")
-        tau_applied.append(observer.GetInputPort("tau_applied"))
-    motor = b.AddNamedSystem("impedance", ImpedanceMotorController(p.rig, p.landing))
-    _connect_states(b, ci.measured, motor)
-    b.Connect(ci.measured["F_p"], motor.GetInputPort("cable_force"))
-    b.Connect(observer.GetOutputPort("d_hat"), motor.GetInputPort("d_hat"))
-    law, logged = add_pam_law(b, p, ci.operating_point, ci.measured, ci.pam_law)
-    logged = dict(logged)
-    if ci.observer is None:
-        logged["d_hat"] = observer.GetOutputPort("d_hat")
-    return LandingControllerPorts(
-        tau_command=motor.GetOutputPort("tau"), pressure_command=law.get_output_port(0),
-        tau_applied_inputs=tau_applied, logged=logged,
-        systems={"observer": observer, "motor_controller": motor, "pam_controller": law})
-
-
-def _only_own_pam_law(name: str, pam_law: str) -> None:
-    if pam_law != "pdt":
-        raise ValueError(f"pam_law = {pam_law!r} is invalid for controller {name!r}: the "
-                         "baselines command the pressure themselves; pam_law selects the PAM "
-                         "law of 'pdtrc' only (leave it at the default 'pdt')")
-
-
-def landing_ofmpc_params(params) -> LandingOfMpcParams:
-    """The landing OF-MPC parameters of ``params``."""
-    return params.landing_ofmpc
-
-
-def landing_ffpid_params(params) -> LandingFfPidParams:
-    """The landing FF-PID parameters of ``params``."""
-    return params.landing_ffpid
-
-
-@register_landing_controller("ffpid")
-def add_landing_ffpid(ci: LandingControllerInputs) -> LandingControllerPorts:
-    """Force PID on the PAM, slack PD plus ``r F_p`` on the motor (no observer).
-
-    The builder feeds the pressure actually commanded to the rig to ``pressure_applied``
-    (anti-windup; in a mission ``u0`` before touchdown, so the switch is bumpless).
-    """
-    _only_own_pam_law("ffpid", ci.pam_law)
-    b = ci.builder
-    p = ci.params
-    controller = b.AddNamedSystem("landing_ffpid", LandingPidController(
-        p.rig, p.landing, p.descent, landing_ffpid_params(p), p.limits, ci.operating_point))
-    _connect_states(b, ci.measured, controller)
-    b.Connect(ci.measured["F_p"], controller.GetInputPort("cable_force"))
-    return LandingControllerPorts(
-        tau_command=controller.GetOutputPort("tau"),
-        pressure_command=controller.GetOutputPort("pressure_command"),
-        pressure_applied_inputs=[controller.GetInputPort("pressure_applied")],
-        logged={"u_unsaturated": controller.GetOutputPort("pressure_unsaturated")},
-        systems={"controller": controller})
-
-
-@register_landing_controller("ofmpc")
-def add_landing_ofmpc(ci: LandingControllerInputs) -> LandingControllerPorts:
-    """Landing OF-MPC: observer on x1, omega, x2, F_p and the applied torque and pressure;
-    one QP per period once the phase input is 1 (a mission's descent runs its observer
-    only). Logs ``d_hat``, ``d_load_hat`` and the QP counters."""
-    _only_own_pam_law("ofmpc", ci.pam_law)
-    b = ci.builder
-    p = ci.params
-    lim = p.limits
-    rig = p.rig
-    op = ci.operating_point
-    if ci.initial_state is not None:
-        tau0 = ci.initial_state.tau
-    else:
-        tau0 = rig.r * op.F_s + rig.drum_weight_torque
-    tau0 = min(max(tau0, lim.tau_min), lim.tau_max)
-    u0 = min(max(op.u0, lim.u_min), lim.u_max)
-    mpc = landing_ofmpc_params(p)
-    s = p.sensors  # the Kalman filter never assumes a better sensor than the rig has
-    mpc = dataclasses.replace(mpc, omega_noise_std=max(mpc.omega_noise_std, s.omega_noise_std),
-                              force_noise_std=max(mpc.force_noise_std, s.force_noise_std))
-    controller = b.AddNamedSystem("landing_ofmpc", LandingMpcController(
-        rig, p.support, mpc, lim, op, initial_torque=tau0,
-        initial_pressure=u0, gated=True,
-        pressure_time_constant=p.pam.pressure_time_constant))
-    for name in ("x1", "omega", "x2"):
-        b.Connect(ci.measured[name], controller.GetInputPort(name))
-    b.Connect(ci.measured["F_p"], controller.GetInputPort("cable_force"))
-    logged = {name: controller.GetOutputPort(name)
-              for name in ("d_hat", "d_load_hat", "qp_failures", "qp_slow_solves",
-                           "qp_solve_time")}
-    return LandingControllerPorts(
-        tau_command=controller.GetOutputPort("tau"),
-        pressure_command=controller.GetOutputPort("pressure_command"),
-        tau_applied_inputs=[controller.GetInputPort("tau_applied")],
-        pressure_applied_inputs=[controller.GetInputPort("pressure_applied")],
-        phase_inputs=[controller.GetInputPort("enable")],
-        logged=logged, systems={"controller": controller}, holds_output=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -314,14 +101,17 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         scenario: gravity target, drop height ``h`` (sets the touchdown speed
             ``sqrt(2 a_r h)``), disturbance, time span (``t_final`` from touchdown),
             integrator.
-        controller: a name in ``LANDING_CONTROLLERS`` (``pdtrc``, ``ofmpc``, ``ffpid``).
+        controller: a name in ``LANDING_CONTROLLERS`` (``pdtrc``, ``ofmpc``, ``ffpid``), or
+            a landing :class:`~sgo_drake.diagrams.registry.ControllerConfig`
+            (``LandingPdtrc(pam_law=...)``).
         plant: ``full`` only (the landing needs the PAM and the support).
         nominal: the controllers' model; the true ``params`` if None.
         log_period: sampling period of the logged signals (s).
         meshcat: a pydrake ``Meshcat`` to pose the rig in while simulating (live view,
             ``sgo_drake.visualization``), or None.
         pam_law: PAM law of ``pdtrc``: ``pdt`` (eq. 29), ``force_tracking`` or ``constant``
-            (``u0``); the baselines accept only the default.
+            (``u0``); the baselines accept only the default (so does a config given as
+            ``controller``, which carries its own).
         taps: analysis taps (:mod:`sgo_drake.diagrams.taps`), or None. Tap points
             (:data:`LANDING_TAP_POINTS`): ``d`` and ``d_load`` (the disturbances),
             ``force`` (the measured load-cell force every controller reads; injection
@@ -348,8 +138,9 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                       nominal=nominal, log_period=log_period, pam_law=pam_law, taps=taps,
                       start=start, meshcat=meshcat)
     check_builder_args("build_landing", params, scenario, nominal, taps, TAPS_TYPES)
-    check_choice("controller", controller, sorted(LANDING_CONTROLLERS))
     check_choice("pam_law", pam_law, PAM_LAWS)
+    config = controller_config("landing", controller,
+                               pam_law=None if pam_law == "pdt" else pam_law)
     check_full_plant(plant, "landing")
     if scenario.start == "hang":
         raise ValueError("scenario.start = 'hang' is invalid for a landing run: allowed values "
@@ -375,22 +166,20 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     drum_d, load_d, measured = add_rig_inputs(builder, params, scenario, ph, period, systems,
                                               taps)
 
-    ci = LandingControllerInputs(builder=builder, params=nominal, a_r=a_r,
-                                 operating_point=op_nominal, measured=measured,
-                                 sample_period=period, pam_law=pam_law, observer=None,
-                                 initial_state=initial)
-    ports = LANDING_CONTROLLERS[controller](ci)
+    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
+                          operating_point=op_nominal, sample_period=period,
+                          initial_state=initial)
+    ports = add_controller(config, ci)
     systems.update(ports.systems)
-    initializers.extend(ports.initializers)
     hold = 0.0 if ports.holds_output else period
     tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, systems, taps,
-                            ports.tau_applied_inputs)
+                            ports.fed("tau_applied"))
     pressure = add_hold(builder, ports.pressure_command, hold, op.u0, "pressure_hold",
                         systems, initializers)
-    pressure = add_pressure_to_rig(builder, ph, pressure, taps, ports.pressure_applied_inputs)
+    pressure = add_pressure_to_rig(builder, ph, pressure, taps, ports.fed("pressure_applied"))
 
     phase = builder.AddNamedSystem("phase", ConstantVectorSource([1.0]))
-    for port in ports.phase_inputs:
+    for port in ports.fed("phase"):
         builder.Connect(phase.get_output_port(), port)
     force_ref = builder.AddNamedSystem("force_ref", ConstantVectorSource([op_nominal.F_s]))
     signals = SignalSet()
@@ -410,13 +199,13 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     add_landing_probes(taps, ph, signals, force_ref.get_output_port())
 
     diagram = builder.Build()
-    diagram.set_name(f"landing_{scenario.target}_{controller}_{plant}"
+    diagram.set_name(f"landing_{scenario.target}_{config.name}_{plant}"
                      + ("" if taps is NO_TAPS else "_taps"))
     return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
-                      controller=controller, plant=ph, logger=logger,
+                      controller=config.name, plant=ph, logger=logger,
                       signal_names=signals.names, initial_state=initial,
                       systems=systems, phase="landing", initializers=initializers,
                       taps=None if taps is NO_TAPS else taps, nominal=nominal,
                       input_values=taps.initializers(diagram), builder=build_landing,
                       build_args=build_args, operating_point=op_nominal,
-                      tap_points=dict(LANDING_TAP_POINTS))
+                      tap_points=dict(LANDING_TAP_POINTS), controllers={"landing": config})

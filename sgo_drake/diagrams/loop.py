@@ -55,6 +55,9 @@ class ClosedLoop:
     operating_point: object = None
     #: the builder's analysis tap points: point -> the name of its injection
     tap_points: dict = field(default_factory=dict)
+    #: the controller configs the loop runs, by phase (``registry.ControllerConfig``; a
+    #: mission has both); ``controller`` is their name
+    controllers: dict = field(default_factory=dict)
     #: contexts made by ``analysis.snapshot`` of this loop -> their time (weak keys: a
     #: context forgotten by its user is forgotten here)
     snapshot_times: weakref.WeakKeyDictionary = field(

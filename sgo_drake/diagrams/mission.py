@@ -36,9 +36,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
-                                            add_pdtrc_with_observer)
-from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LANDING_TAP_POINTS, PAM_LAWS,
-                                        LandingControllerInputs, add_load_cell_observer)
+                                            add_controller, controller_config)
+from sgo_drake.diagrams.controllers import LANDING_CONTROLLERS
+from sgo_drake.diagrams.landing import LANDING_TAP_POINTS
+from sgo_drake.diagrams.landing_controllers import PAM_LAWS, add_load_cell_observer
 from sgo_drake.diagrams.loop import ClosedLoop
 from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
@@ -78,7 +79,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
             ``sgo_drake.visualization``), or None.
         pam_law: the landing PAM law of ``pdtrc`` (``pdt``, ``force_tracking``,
             ``constant``).
-        share_observer: ``pdtrc`` only: one load-cell PdT observer for both phases.
+        share_observer: one load-cell PdT observer for both phases, where both kinds
+            accept one (``shares_observer``: ``pdtrc``).
         fixed_phase: None (the supervisor detects touchdown: witness mode), or
             ``"descent"`` / ``"landing"``: the supervisor in input mode, its phase on the
             exported input port ``phase_command``, which ``create_context`` fixes at that
@@ -113,6 +115,9 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
         raise ValueError(f"controller = {controller!r} is invalid for the mission: allowed "
                          f"values (registered for both phases) are {', '.join(both)}")
     check_choice("pam_law", pam_law, PAM_LAWS)
+    descent_config = controller_config("descent", controller)
+    landing_config = controller_config("landing", controller,
+                                       pam_law=None if pam_law == "pdt" else pam_law)
     check_choice("share_observer", share_observer, (False, True))
     check_full_plant(plant, "mission")
     if fixed_phase is not None:
@@ -142,17 +147,16 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     ref = builder.AddNamedSystem("reference", DescentReference(nominal.rig, a_r))
     reference = {name: ref.GetOutputPort(name)
                  for name in ("omega_ref", "omega_ref_dot", "force_ref")}
-    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
-                          reference=reference, sample_period=period)
     shared = None
     tau_applied_inputs = []
-    if controller == "pdtrc" and share_observer:
+    if share_observer and descent_config.shares_observer and landing_config.shares_observer:
         shared = add_load_cell_observer(builder, nominal, measured, period)
         tau_applied_inputs.append(shared.GetInputPort("tau_applied"))
-        descent = add_pdtrc_with_observer(ci, shared)
-    else:
-        descent = DESCENT_CONTROLLERS[controller](ci)
-    tau_applied_inputs += list(descent.tau_applied_inputs)
+    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
+                          operating_point=op_nominal, reference=reference,
+                          sample_period=period, observer=shared)
+    descent = add_controller(descent_config, ci)
+    tau_applied_inputs += descent.fed("tau_applied")
     systems.update({f"descent_{role}": s for role, s in descent.systems.items()})
     tau_descent = add_hold(builder, descent.tau_command,
                            0.0 if descent.holds_output else period, tau0,
@@ -160,14 +164,11 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     pressure_u0 = builder.AddNamedSystem("pressure_u0", ConstantVectorSource([op.u0]))
 
     # -- landing ----------------------------------------------------------------------
-    li = LandingControllerInputs(builder=builder, params=nominal, a_r=a_r,
-                                 operating_point=op_nominal, measured=measured,
-                                 sample_period=period, pam_law=pam_law, observer=shared,
-                                 initial_state=None)
-    landing = LANDING_CONTROLLERS[controller](li)
-    tau_applied_inputs += list(landing.tau_applied_inputs)
+    li = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
+                          operating_point=op_nominal, sample_period=period, observer=shared)
+    landing = add_controller(landing_config, li)
+    tau_applied_inputs += landing.fed("tau_applied")
     systems.update({f"landing_{role}": s for role, s in landing.systems.items()})
-    initializers.extend(landing.initializers)
     landing_hold = 0.0 if landing.holds_output else period
     tau_landing = add_hold(builder, landing.tau_command, landing_hold, tau0,
                            "torque_hold_landing", systems, initializers)
@@ -194,8 +195,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     tau = add_torque_to_rig(builder, params, ph, tau_command, 0.0, systems, taps,  # saturation
                             tau_applied_inputs)
     pressure = add_pressure_to_rig(builder, ph, sup.GetOutputPort("pressure_command"), taps,
-                                   landing.pressure_applied_inputs)
-    for port in landing.phase_inputs:  # e.g. the OF-MPC solves its QP after touchdown only
+                                   landing.fed("pressure_applied"))
+    for port in landing.fed("phase"):  # e.g. the OF-MPC solves its QP after touchdown only
         builder.Connect(sup.GetOutputPort("phase"), port)
 
     # -- logging ----------------------------------------------------------------------
@@ -240,7 +241,8 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
                       taps=None if taps is NO_TAPS else taps, nominal=nominal,
                       input_values=input_values, builder=build_mission,
                       build_args=build_args, operating_point=op_nominal,
-                      tap_points=dict(LANDING_TAP_POINTS))
+                      tap_points=dict(LANDING_TAP_POINTS),
+                      controllers={"descent": descent_config, "landing": landing_config})
 
 
 def touchdown_time(closed_loop, root_context):

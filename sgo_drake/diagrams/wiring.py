@@ -11,10 +11,12 @@ the torque path            :func:`add_torque_to_rig` (:func:`add_torque_path`:
                            saturation, zero-order hold; the tap; the applied-torque inputs)
 the PAM (pressure) path    :func:`add_hold` (the held pressure command) and
                            :func:`add_pressure_to_rig` (the tap, the applied-pressure inputs)
+the PdT observer           :func:`add_observer` (either form, for every controller kind)
 =========================  ==============================================================
 
-The plant itself is :func:`sgo_drake.diagrams.plant.add_plant`; the controllers are
-their registries' (``sgo_drake.diagrams.controllers``, ``landing``).
+The plant itself is :func:`sgo_drake.diagrams.plant.add_plant`; each controller is wired
+by its kind's ``add`` (``sgo_drake.diagrams.controllers`` lists them all), called through
+:func:`sgo_drake.diagrams.registry.add_controller`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.params import Scenario, SgoParams
 from sgo_drake.systems._checks import expect_instance
 from sgo_drake.systems.disturbances import DrumTorqueDisturbance, IrregularForceDisturbance
+from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_period
 from sgo_drake.systems.sensors import FilteredDerivative
 
 #: What the builders accept as ``taps`` (besides None).
@@ -220,3 +223,25 @@ def check_full_plant(plant: str, what: str) -> None:
         raise ValueError(f"plant = {plant!r} is invalid for the {what}: allowed value is "
                          "'full' (the landing needs the PAM and the support; the reduced "
                          "model has neither)")
+
+
+def add_observer(builder, params, measured: dict, sample_period: float,
+                 form: str = "descent", name: str = "pdt_observer"):
+    """The PdT disturbance observer (eq. 15) in ``form`` (``descent``, or ``load_cell``:
+    it also reads the measured ``F_p``) wired to the measurements; its ``tau_applied``
+    input is left for the builder (the applied torque). The one place an observer is
+    wired, for both phases.
+
+    Raises ValueError if ``sample_period`` (``sensors.sample_period``) is past the sampled
+    observer's stability bound (:func:`~sgo_drake.systems.pdt_observer.
+    check_sample_period`).
+    """
+    check_sample_period(params.observer, sample_period)
+    observer = builder.AddNamedSystem(
+        name, PdTDisturbanceObserver(params.rig, params.observer, form=form,
+                                     sample_period=sample_period))
+    builder.Connect(measured["omega"], observer.GetInputPort("omega"))
+    builder.Connect(measured["omega_dot"], observer.GetInputPort("omega_dot"))
+    if form == "load_cell":
+        builder.Connect(measured["F_p"], observer.GetInputPort("cable_force"))
+    return observer

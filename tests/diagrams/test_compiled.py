@@ -21,8 +21,8 @@ from sgo_drake.analysis.metrics import descent_metrics
 from sgo_drake.analysis.landing_metrics import landing_metrics
 from sgo_drake.analysis.simulate import CompiledBackendFallback, simulate
 from sgo_drake.diagrams.compiled import compile_loop, why_not_fused
-from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerPorts,
-                                            register_descent_controller)
+from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerConfig,
+                                            ControllerPorts)
 from sgo_drake.diagrams.descent import build_descent
 from sgo_drake.diagrams.mission import touchdown_time
 from sgo_drake.params import copy_simulator_config
@@ -204,12 +204,12 @@ class _HeldTorque(LeafSystem):
 def test_a_loop_that_cannot_compile_runs_on_python_with_one_line_naming_the_system():
     name = "test_held_torque"
 
-    @register_descent_controller(name)
-    def add(ci):
-        law = ci.builder.AddNamedSystem("held_torque", _HeldTorque(
-            ci.params.rig.M * ci.params.rig.g * ci.params.rig.r))
-        ci.builder.Connect(ci.measured["omega"], law.get_input_port(0))
-        return ControllerPorts(tau_command=law.get_output_port(0), holds_output=True)
+    class HeldTorque(ControllerConfig, phase="descent", name=name):
+        def add(self, ci):
+            law = ci.builder.AddNamedSystem("held_torque", _HeldTorque(
+                ci.params.rig.M * ci.params.rig.g * ci.params.rig.r))
+            ci.builder.Connect(ci.measured["omega"], law.get_input_port(0))
+            return ControllerPorts(tau_command=law.get_output_port(0), holds_output=True)
 
     try:
         config = resolve_run("descent-moon")

@@ -9,9 +9,9 @@ import pytest
 from sgo_drake.analysis.landing_metrics import find_touchdown, landing_metrics
 from sgo_drake.analysis.simulate import SimulationResult, simulate
 from sgo_drake.diagrams.loop import ClosedLoop
-from sgo_drake.diagrams.landing import (LANDING_CONTROLLERS, LandingControllerPorts,
-                                        build_landing, register_landing_controller,
-                                        touchdown_state)
+from sgo_drake.diagrams.controllers import (LANDING_CONTROLLERS, ControllerConfig,
+                                            ControllerPorts)
+from sgo_drake.diagrams.landing import build_landing, touchdown_state
 from sgo_drake.diagrams.signals import SIGNAL_UNITS
 from sgo_drake.params import (ActuatorLimits, LandingControllerParams, PamParams, Scenario,
                               SensorParams, SgoParams, operating_point)
@@ -207,19 +207,21 @@ def test_bad_arguments_raise():
         build_landing(params, scenario, controller="ffpid", pam_law="constant")
     assert {"pdtrc", "ofmpc", "ffpid"} <= set(LANDING_CONTROLLERS)
     with pytest.raises(ValueError, match="already registered"):
-        register_landing_controller("pdtrc")(lambda ci: None)
+        class Again(ControllerConfig, phase="landing", name="pdtrc"):
+            pass
 
 
 def test_a_registered_controller_is_selectable_by_name():
     from pydrake.systems.primitives import ConstantVectorSource
 
-    def add_hold_still(ci):
-        tau = ci.builder.AddSystem(ConstantVectorSource([ci.params.rig.r * ci.operating_point.F_s]))
-        u = ci.builder.AddSystem(ConstantVectorSource([ci.operating_point.u0]))
-        return LandingControllerPorts(tau_command=tau.get_output_port(),
-                                      pressure_command=u.get_output_port())
+    class HoldStill(ControllerConfig, phase="landing", name="test_hold_still"):
+        def add(self, ci):
+            tau = ci.builder.AddSystem(
+                ConstantVectorSource([ci.params.rig.r * ci.operating_point.F_s]))
+            u = ci.builder.AddSystem(ConstantVectorSource([ci.operating_point.u0]))
+            return ControllerPorts(tau_command=tau.get_output_port(),
+                                   pressure_command=u.get_output_port())
 
-    register_landing_controller("test_hold_still")(add_hold_still)
     try:
         _, result, m = _run(target="moon", t_final=0.05, controller="test_hold_still")
         assert np.all(result["tau"] == pytest.approx(0.08 * 367.5))
