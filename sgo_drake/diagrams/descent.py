@@ -13,18 +13,16 @@ sensors, torque path) are :mod:`sgo_drake.diagrams.wiring`'s.
 
 from __future__ import annotations
 
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.diagrams.controllers import ControllerInputs, add_controller, controller_config
+from sgo_drake.diagrams.controllers import controller_config
 from sgo_drake.diagrams.loop import ClosedLoop
-from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
+from sgo_drake.diagrams.plant import descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
-from sgo_drake.diagrams.taps import NO_TAPS, Taps
-from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_rig_inputs, add_torque_to_rig,
-                                       check_builder_args, check_not_resting)
-from sgo_drake.params import Scenario, SgoParams, operating_point
-from sgo_drake.systems.descent_reference import DescentReference
+from sgo_drake.diagrams.taps import Taps
+from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_torque_to_rig, check_builder_args,
+                                       check_not_resting, start_loop)
+from sgo_drake.params import Scenario, SgoParams
 
 #: Tap points of the descent builder: point -> its injection's name.
 DESCENT_TAP_POINTS = {"d": "d", "d_load": "d_load", "force": "n_force", "omega": "n_omega",
@@ -62,35 +60,20 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     the sampled observer's stability bound (``pdtrc``;
     :func:`~sgo_drake.systems.pdt_observer.max_sample_period`).
     """
-    build_args = dict(params=params, scenario=scenario, controller=controller, plant=plant,
-                      nominal=nominal, log_period=log_period, taps=taps, meshcat=meshcat)
+    build_args = dict(locals())  # first: the arguments as given (ClosedLoop.rebuild)
     check_builder_args("build_descent", params, scenario, nominal, taps, TAPS_TYPES)
     config = controller_config("descent", controller)
     check_not_resting(scenario, "descent")
-    nominal = params if nominal is None else nominal
-    a_r = scenario.a_r
-    op = operating_point(params, a_r)  # raises early if no PAM operating point exists
-    period = params.sensors.sample_period
-    builder = DiagramBuilder()
-    systems: dict = {}
-    ph = add_plant(builder, params, plant)
-    taps = taps or NO_TAPS
-    drum_d, load_d, measured = add_rig_inputs(builder, params, scenario, ph, period, systems,
-                                              taps, speed_tap=True)
+    parts = start_loop(params, scenario, nominal, plant, taps, speed_tap=True)
+    builder, ph, measured, taps = parts.builder, parts.ph, parts.measured, parts.taps
     if plant == "full":
-        pressure = builder.AddNamedSystem("pressure_u0", ConstantVectorSource([op.u0]))
+        pressure = builder.AddNamedSystem("pressure_u0", ConstantVectorSource([parts.op.u0]))
         builder.Connect(pressure.get_output_port(), ph.inputs["pressure_command"])
 
-    ref = builder.AddNamedSystem("reference", DescentReference(nominal.rig, a_r))
-    reference = {name: ref.GetOutputPort(name)
-                 for name in ("omega_ref", "omega_ref_dot", "force_ref")}
-    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
-                          operating_point=operating_point(nominal, a_r), reference=reference,
-                          sample_period=period)
-    ports = add_controller(config, ci)
-    systems.update(ports.systems)
-    hold = 0.0 if ports.holds_output else period
-    tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, systems, taps,
+    reference = parts.add_descent_reference()
+    ports = parts.add_controller(config, reference=reference)
+    hold = 0.0 if ports.holds_output else parts.period
+    tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, parts.systems, taps,
                             ports.fed("tau_applied"))
 
     signals = SignalSet()
@@ -102,8 +85,8 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     signals.add("F_ref", reference["force_ref"])
     signals.add("tau", tau)
     signals.add("tau_command", ports.tau_command)
-    signals.add("d", drum_d)
-    signals.add("d_load", load_d)
+    signals.add("d", parts.drum_d)
+    signals.add("d_load", parts.load_d)
     if measured["omega"] is not ph.outputs["omega"]:
         signals.add("omega_meas", measured["omega"])
     if measured["omega_dot"] is not ph.outputs["omega_dot"]:
@@ -117,17 +100,10 @@ def build_descent(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     taps.probe_descent_errors(ph.outputs, reference, params.rig.R)
     taps.finish(ph.outputs["omega"])
 
-    diagram = builder.Build()
-    diagram.set_name(f"descent_{scenario.target}_{config.name}_{plant}"
-                     + ("" if taps is NO_TAPS else "_taps"))
     if scenario.start == "hang":  # released from a static 1 g hang at u0
-        initial = hang_at_1g(params, scenario.h, op.u0)
+        initial = hang_at_1g(params, scenario.h, parts.op.u0)
     else:
-        initial = descent_equilibrium(params, a_r, scenario.h)
-    return ClosedLoop(diagram=diagram, params=params, scenario=scenario, controller=config.name,
-                      plant=ph, logger=logger, signal_names=signals.names,
-                      initial_state=initial, systems=systems, nominal=nominal,
-                      taps=None if taps is NO_TAPS else taps,
-                      input_values=taps.initializers(diagram), builder=build_descent,
-                      build_args=build_args, operating_point=ci.operating_point,
-                      tap_points=dict(DESCENT_TAP_POINTS), controllers={"descent": config})
+        initial = descent_equilibrium(params, scenario.a_r, scenario.h)
+    return parts.closed_loop(f"descent_{scenario.target}_{config.name}_{plant}", logger,
+                             signals, initial, "descent", build_descent, build_args,
+                             DESCENT_TAP_POINTS, {"descent": config})

@@ -25,20 +25,18 @@ from __future__ import annotations
 
 import math
 
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.diagrams.controllers import ControllerInputs, add_controller, controller_config
+from sgo_drake.diagrams.controllers import controller_config
 from sgo_drake.diagrams.landing_controllers import PAM_LAWS
 from sgo_drake.diagrams.loop import ClosedLoop
-from sgo_drake.diagrams.plant import PlantState, add_plant
+from sgo_drake.diagrams.plant import PlantState
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
-from sgo_drake.diagrams.taps import NO_TAPS, Taps
+from sgo_drake.diagrams.taps import Taps
 from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
-                                       add_pressure_to_rig, add_rig_inputs,
-                                       add_torque_to_rig, check_builder_args,
-                                       check_full_plant, log_measured_signals,
-                                       log_plant_signals)
+                                       add_pressure_to_rig, add_torque_to_rig,
+                                       check_builder_args, check_full_plant,
+                                       log_measured_signals, log_plant_signals, start_loop)
 from sgo_drake.params import Scenario, SgoParams, check_choice, operating_point
 from sgo_drake.systems.pdt_landing_pam_controller import static_sag
 from sgo_drake.systems._checks import expect_instance
@@ -134,9 +132,7 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
     the sampled observer's stability bound (``pdtrc``).
     """
-    build_args = dict(params=params, scenario=scenario, controller=controller, plant=plant,
-                      nominal=nominal, log_period=log_period, pam_law=pam_law, taps=taps,
-                      start=start, meshcat=meshcat)
+    build_args = dict(locals())  # first: the arguments as given (ClosedLoop.rebuild)
     check_builder_args("build_landing", params, scenario, nominal, taps, TAPS_TYPES)
     check_choice("pam_law", pam_law, PAM_LAWS)
     config = controller_config("landing", controller,
@@ -149,39 +145,26 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     if start is None:
         start = "rest" if scenario.start == "rest" else "touchdown"
     check_choice("start", start, LANDING_STARTS)
-    nominal = params if nominal is None else nominal
-    a_r = scenario.a_r
-    op = operating_point(params, a_r)  # raises early if no PAM operating point exists
-    op_nominal = operating_point(nominal, a_r)
-    period = params.sensors.sample_period
-    builder = DiagramBuilder()
-    systems: dict = {}
-    initializers: list = []
-    ph = add_plant(builder, params, plant)
+    parts = start_loop(params, scenario, nominal, plant, taps)
+    builder, ph, taps, op = parts.builder, parts.ph, parts.taps, parts.op
     if start == "rest":
-        initial = landing_rest_state(params, a_r)
+        initial = landing_rest_state(params, scenario.a_r)
     else:
-        initial = touchdown_state(params, a_r, scenario.h)
-    taps = taps or NO_TAPS
-    drum_d, load_d, measured = add_rig_inputs(builder, params, scenario, ph, period, systems,
-                                              taps)
+        initial = touchdown_state(params, scenario.a_r, scenario.h)
 
-    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
-                          operating_point=op_nominal, sample_period=period,
-                          initial_state=initial)
-    ports = add_controller(config, ci)
-    systems.update(ports.systems)
-    hold = 0.0 if ports.holds_output else period
-    tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, systems, taps,
+    ports = parts.add_controller(config, initial_state=initial)
+    hold = 0.0 if ports.holds_output else parts.period
+    tau = add_torque_to_rig(builder, params, ph, ports.tau_command, hold, parts.systems, taps,
                             ports.fed("tau_applied"))
     pressure = add_hold(builder, ports.pressure_command, hold, op.u0, "pressure_hold",
-                        systems, initializers)
+                        parts.systems, parts.initializers)
     pressure = add_pressure_to_rig(builder, ph, pressure, taps, ports.fed("pressure_applied"))
 
     phase = builder.AddNamedSystem("phase", ConstantVectorSource([1.0]))
     for port in ports.fed("phase"):
         builder.Connect(phase.get_output_port(), port)
-    force_ref = builder.AddNamedSystem("force_ref", ConstantVectorSource([op_nominal.F_s]))
+    force_ref = builder.AddNamedSystem("force_ref",
+                                       ConstantVectorSource([parts.op_nominal.F_s]))
     signals = SignalSet()
     log_plant_signals(signals, ph)
     signals.add("F_ref", force_ref.get_output_port())
@@ -189,23 +172,14 @@ def build_landing(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     signals.add("tau_command", ports.tau_command)
     signals.add("u_command", pressure)
     signals.add("phase", phase.get_output_port())
-    signals.add("d", drum_d)
-    signals.add("d_load", load_d)
-    log_measured_signals(signals, ph, measured)
+    signals.add("d", parts.drum_d)
+    signals.add("d_load", parts.load_d)
+    log_measured_signals(signals, ph, parts.measured)
     for name, port in ports.logged.items():
         signals.add(name, port)
     logger = add_signal_logger(builder, signals, log_period,
                                on_signals=meshcat_view(meshcat, params, scenario, "landing"))
     add_landing_probes(taps, ph, signals, force_ref.get_output_port())
-
-    diagram = builder.Build()
-    diagram.set_name(f"landing_{scenario.target}_{config.name}_{plant}"
-                     + ("" if taps is NO_TAPS else "_taps"))
-    return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
-                      controller=config.name, plant=ph, logger=logger,
-                      signal_names=signals.names, initial_state=initial,
-                      systems=systems, phase="landing", initializers=initializers,
-                      taps=None if taps is NO_TAPS else taps, nominal=nominal,
-                      input_values=taps.initializers(diagram), builder=build_landing,
-                      build_args=build_args, operating_point=op_nominal,
-                      tap_points=dict(LANDING_TAP_POINTS), controllers={"landing": config})
+    return parts.closed_loop(f"landing_{scenario.target}_{config.name}_{plant}", logger,
+                             signals, initial, "landing", build_landing, build_args,
+                             LANDING_TAP_POINTS, {"landing": config})

@@ -32,25 +32,22 @@ at its first sample after the switch; until then the held descent-phase value ap
 
 from __future__ import annotations
 
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, ControllerInputs,
-                                            add_controller, controller_config)
-from sgo_drake.diagrams.controllers import LANDING_CONTROLLERS
+from sgo_drake.diagrams.controllers import (DESCENT_CONTROLLERS, LANDING_CONTROLLERS,
+                                            controller_config)
 from sgo_drake.diagrams.landing import LANDING_TAP_POINTS
 from sgo_drake.diagrams.landing_controllers import PAM_LAWS, add_load_cell_observer
 from sgo_drake.diagrams.loop import ClosedLoop
-from sgo_drake.diagrams.plant import add_plant, descent_equilibrium, hang_at_1g
+from sgo_drake.diagrams.plant import descent_equilibrium, hang_at_1g
 from sgo_drake.diagrams.signals import SignalSet, add_signal_logger, meshcat_view
-from sgo_drake.diagrams.taps import NO_TAPS, Taps
+from sgo_drake.diagrams.taps import Taps
 from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
-                                       add_pressure_to_rig, add_rig_inputs,
-                                       add_torque_to_rig, check_builder_args,
-                                       check_full_plant, check_not_resting,
-                                       log_measured_signals, log_plant_signals)
-from sgo_drake.params import check_choice, Scenario, SgoParams, operating_point
-from sgo_drake.systems.descent_reference import DescentReference
+                                       add_pressure_to_rig, add_torque_to_rig,
+                                       check_builder_args, check_full_plant,
+                                       check_not_resting, log_measured_signals,
+                                       log_plant_signals, start_loop)
+from sgo_drake.params import Scenario, SgoParams, check_choice
 from sgo_drake.systems.phase_supervisor import DESCENT, LANDING, PhaseSupervisor
 
 #: ``build_mission(fixed_phase=...)``: phase name -> the value fixed on ``phase_command``.
@@ -105,10 +102,7 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     a wrong params object, ValueError for a bad choice or a ``sensors.sample_period`` past
     the sampled observer's stability bound (``pdtrc``).
     """
-    build_args = dict(params=params, scenario=scenario, controller=controller, plant=plant,
-                      nominal=nominal, log_period=log_period, pam_law=pam_law,
-                      share_observer=share_observer, fixed_phase=fixed_phase, taps=taps,
-                      meshcat=meshcat)
+    build_args = dict(locals())  # first: the arguments as given (ClosedLoop.rebuild)
     check_builder_args("build_mission", params, scenario, nominal, taps, TAPS_TYPES)
     both = sorted(set(DESCENT_CONTROLLERS) & set(LANDING_CONTROLLERS))
     if controller not in both:
@@ -123,52 +117,34 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     if fixed_phase is not None:
         check_choice("fixed_phase", fixed_phase, tuple(FIXED_PHASES))
     check_not_resting(scenario, "mission")
-    nominal = params if nominal is None else nominal
-    a_r = scenario.a_r
-    op = operating_point(params, a_r)
-    op_nominal = operating_point(nominal, a_r)
-    period = params.sensors.sample_period
-    builder = DiagramBuilder()
-    systems: dict = {}
-    initializers: list = []
-    ph = add_plant(builder, params, plant)
+    parts = start_loop(params, scenario, nominal, plant, taps)
+    builder, ph, taps, op, period = parts.builder, parts.ph, parts.taps, parts.op, parts.period
+    systems, initializers = parts.systems, parts.initializers
     if scenario.start == "hang":
         initial = hang_at_1g(params, scenario.h, op.u0)
     else:
-        initial = descent_equilibrium(params, a_r, scenario.h)
+        initial = descent_equilibrium(params, scenario.a_r, scenario.h)
     lim = params.limits
     tau0 = min(max(initial.tau, lim.tau_min), lim.tau_max)
 
-    taps = taps or NO_TAPS
-    drum_d, load_d, measured = add_rig_inputs(builder, params, scenario, ph, period, systems,
-                                              taps)
-
     # -- descent ----------------------------------------------------------------------
-    ref = builder.AddNamedSystem("reference", DescentReference(nominal.rig, a_r))
-    reference = {name: ref.GetOutputPort(name)
-                 for name in ("omega_ref", "omega_ref_dot", "force_ref")}
+    reference = parts.add_descent_reference()
     shared = None
     tau_applied_inputs = []
     if share_observer and descent_config.shares_observer and landing_config.shares_observer:
-        shared = add_load_cell_observer(builder, nominal, measured, period)
+        shared = add_load_cell_observer(builder, parts.nominal, parts.measured, period)
         tau_applied_inputs.append(shared.GetInputPort("tau_applied"))
-    ci = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
-                          operating_point=op_nominal, reference=reference,
-                          sample_period=period, observer=shared)
-    descent = add_controller(descent_config, ci)
+    descent = parts.add_controller(descent_config, "descent_", reference=reference,
+                                   observer=shared)
     tau_applied_inputs += descent.fed("tau_applied")
-    systems.update({f"descent_{role}": s for role, s in descent.systems.items()})
     tau_descent = add_hold(builder, descent.tau_command,
                            0.0 if descent.holds_output else period, tau0,
                            "torque_hold_descent", systems, initializers)
     pressure_u0 = builder.AddNamedSystem("pressure_u0", ConstantVectorSource([op.u0]))
 
     # -- landing ----------------------------------------------------------------------
-    li = ControllerInputs(builder=builder, params=nominal, a_r=a_r, measured=measured,
-                          operating_point=op_nominal, sample_period=period, observer=shared)
-    landing = add_controller(landing_config, li)
+    landing = parts.add_controller(landing_config, "landing_", observer=shared)
     tau_applied_inputs += landing.fed("tau_applied")
-    systems.update({f"landing_{role}": s for role, s in landing.systems.items()})
     landing_hold = 0.0 if landing.holds_output else period
     tau_landing = add_hold(builder, landing.tau_command, landing_hold, tau0,
                            "torque_hold_landing", systems, initializers)
@@ -211,9 +187,9 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     signals.add("u_command", pressure)
     signals.add("u_landing", u_landing)
     signals.add("phase", sup.GetOutputPort("phase"))
-    signals.add("d", drum_d)
-    signals.add("d_load", load_d)
-    log_measured_signals(signals, ph, measured)
+    signals.add("d", parts.drum_d)
+    signals.add("d_load", parts.load_d)
+    log_measured_signals(signals, ph, parts.measured)
     if shared is not None:
         signals.add("d_hat", shared.GetOutputPort("d_hat"))
     for name, port in descent.logged.items():
@@ -225,24 +201,18 @@ def build_mission(params: SgoParams, scenario: Scenario, controller: str = "pdtr
     taps.probe_descent_errors(ph.outputs, reference, params.rig.R)
     add_landing_probes(taps, ph, signals, reference["force_ref"])
 
-    diagram = builder.Build()
-    diagram.set_name(f"mission_{scenario.target}_{controller}_{plant}"
-                     + ("" if fixed_phase is None else f"_{fixed_phase}_fixed")
-                     + ("" if taps is NO_TAPS else "_taps"))
-    input_values = taps.initializers(diagram)
-    if fixed_phase is not None:
+    def fixed_phase_value(diagram):
+        if fixed_phase is None:
+            return []
         phase_port = diagram.GetInputPort("phase_command")
-        input_values.append(lambda root, value=float(FIXED_PHASES[fixed_phase]):
-                            phase_port.FixValue(root, [value]))
-    return ClosedLoop(diagram=diagram, params=params, scenario=scenario,
-                      controller=controller, plant=ph, logger=logger,
-                      signal_names=signals.names, initial_state=initial,
-                      systems=systems, phase="mission", initializers=initializers,
-                      taps=None if taps is NO_TAPS else taps, nominal=nominal,
-                      input_values=input_values, builder=build_mission,
-                      build_args=build_args, operating_point=op_nominal,
-                      tap_points=dict(LANDING_TAP_POINTS),
-                      controllers={"descent": descent_config, "landing": landing_config})
+        return [lambda root, value=float(FIXED_PHASES[fixed_phase]):
+                phase_port.FixValue(root, [value])]
+
+    return parts.closed_loop(
+        f"mission_{scenario.target}_{descent_config.name}_{plant}"
+        + ("" if fixed_phase is None else f"_{fixed_phase}_fixed"), logger, signals, initial,
+        "mission", build_mission, build_args, LANDING_TAP_POINTS,
+        {"descent": descent_config, "landing": landing_config}, fixed_phase_value)
 
 
 def touchdown_time(closed_loop, root_context):

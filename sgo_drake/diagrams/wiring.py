@@ -12,6 +12,8 @@ the torque path            :func:`add_torque_to_rig` (:func:`add_torque_path`:
 the PAM (pressure) path    :func:`add_hold` (the held pressure command) and
                            :func:`add_pressure_to_rig` (the tap, the applied-pressure inputs)
 the PdT observer           :func:`add_observer` (either form, for every controller kind)
+a loop's start             :func:`start_loop` (the builder, the rig and its inputs, the
+                           operating points) and :meth:`LoopParts.add_controller`
 =========================  ==============================================================
 
 The plant itself is :func:`sgo_drake.diagrams.plant.add_plant`; each controller is wired
@@ -21,15 +23,22 @@ by its kind's ``add`` (``sgo_drake.diagrams.controllers`` lists them all), calle
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 from pydrake.common import RandomDistribution
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (Adder, ConstantVectorSource, Gain, RandomSource,
                                         Saturation, ZeroOrderHold)
 
-from sgo_drake.diagrams.plant import PlantHandles
+from sgo_drake.diagrams.loop import ClosedLoop
+from sgo_drake.diagrams.plant import PlantHandles, PlantState, add_plant
+from sgo_drake.diagrams.registry import (ControllerConfig, ControllerInputs, ControllerPorts,
+                                         add_controller)
 from sgo_drake.diagrams.signals import SignalSet
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
-from sgo_drake.params import Scenario, SgoParams
+from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
 from sgo_drake.systems._checks import expect_instance
+from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.disturbances import DrumTorqueDisturbance, IrregularForceDisturbance
 from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_period
 from sgo_drake.systems.sensors import FilteredDerivative
@@ -245,3 +254,91 @@ def add_observer(builder, params, measured: dict, sample_period: float,
     if form == "load_cell":
         builder.Connect(measured["F_p"], observer.GetInputPort("cable_force"))
     return observer
+
+
+@dataclass
+class LoopParts:
+    """What every builder starts from (:func:`start_loop`) and adds to."""
+
+    builder: DiagramBuilder
+    params: SgoParams  # the true rig
+    nominal: SgoParams  # the controllers' model
+    scenario: Scenario
+    taps: object
+    op: OperatingPoint  # the rig's PAM operating point at the gravity target
+    op_nominal: OperatingPoint  # the controllers' one
+    ph: PlantHandles = None
+    drum_d: object = None  # the drum disturbance port (after its tap)
+    load_d: object = None  # the load disturbance port (after its tap)
+    measured: dict = field(default_factory=dict)
+    systems: dict = field(default_factory=dict)  # by role, for the ClosedLoop
+    initializers: list = field(default_factory=list)  # fn(root_context) at initialisation
+
+    @property
+    def a_r(self) -> float:
+        return self.scenario.a_r
+
+    @property
+    def period(self) -> float:
+        """``sensors.sample_period`` of the rig (0: continuous)."""
+        return self.params.sensors.sample_period
+
+    def add_controller(self, config: ControllerConfig, role_prefix: str = "",
+                       **inputs) -> ControllerPorts:
+        """Wire ``config`` (:func:`~sgo_drake.diagrams.registry.add_controller`) to the
+        measurements, the nominal model and ``inputs`` (``reference``, ``observer``,
+        ``initial_state``); its systems join :attr:`systems` as ``role_prefix + role``."""
+        ci = ControllerInputs(builder=self.builder, params=self.nominal, a_r=self.a_r,
+                              measured=self.measured, operating_point=self.op_nominal,
+                              sample_period=self.period, **inputs)
+        ports = add_controller(config, ci)
+        self.systems.update({role_prefix + role: s for role, s in ports.systems.items()})
+        return ports
+
+    def add_descent_reference(self) -> dict:
+        """The descent reference of the nominal rig (``reference``): ``omega_ref``,
+        ``omega_ref_dot``, ``force_ref`` ports."""
+        ref = self.builder.AddNamedSystem("reference",
+                                          DescentReference(self.nominal.rig, self.a_r))
+        return {name: ref.GetOutputPort(name)
+                for name in ("omega_ref", "omega_ref_dot", "force_ref")}
+
+    def closed_loop(self, name: str, logger, signals: SignalSet, initial_state: PlantState,
+                    phase: str, builder_fn, build_args: dict, tap_points: dict,
+                    controllers: dict, more_input_values=None) -> ClosedLoop:
+        """Build the diagram (``name``, plus ``_taps`` with taps) and its
+        :class:`ClosedLoop`; ``more_input_values(diagram)`` gives further input fixes."""
+        diagram = self.builder.Build()
+        diagram.set_name(name + ("" if self.taps is NO_TAPS else "_taps"))
+        input_values = self.taps.initializers(diagram)
+        if more_input_values is not None:
+            input_values += more_input_values(diagram)
+        return ClosedLoop(diagram=diagram, params=self.params, scenario=self.scenario,
+                          controller=next(iter(controllers.values())).name, plant=self.ph,
+                          logger=logger, signal_names=signals.names,
+                          initial_state=initial_state, systems=self.systems, phase=phase,
+                          initializers=self.initializers,
+                          taps=None if self.taps is NO_TAPS else self.taps,
+                          nominal=self.nominal, input_values=input_values,
+                          builder=builder_fn, build_args=build_args,
+                          operating_point=self.op_nominal, tap_points=dict(tap_points),
+                          controllers=controllers)
+
+
+def start_loop(params: SgoParams, scenario: Scenario, nominal: SgoParams | None, plant: str,
+               taps, speed_tap: bool = False) -> LoopParts:
+    """A new builder with the rig (:func:`~sgo_drake.diagrams.plant.add_plant`), its
+    disturbances and measurements (:func:`add_rig_inputs`) and the operating points.
+
+    Raises ValueError early if the gravity target has no PAM operating point.
+    """
+    nominal = params if nominal is None else nominal
+    parts = LoopParts(builder=DiagramBuilder(), params=params, nominal=nominal,
+                      scenario=scenario, taps=taps or NO_TAPS,
+                      op=operating_point(params, scenario.a_r),
+                      op_nominal=operating_point(nominal, scenario.a_r))
+    parts.ph = add_plant(parts.builder, params, plant)
+    parts.drum_d, parts.load_d, parts.measured = add_rig_inputs(
+        parts.builder, params, scenario, parts.ph, parts.period, parts.systems, parts.taps,
+        speed_tap=speed_tap)
+    return parts

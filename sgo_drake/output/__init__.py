@@ -28,13 +28,8 @@ default ACL of the parent folder, as for any other file). This is thread-safe, u
 ``os.umask(0); os.umask(old)`` dance, which changes the mask for every thread meanwhile.
 A replaced file gets the new file's mode, not the old one's.
 
-JSON. Every JSON file of the package (``metrics.json``, ``comparison.json``,
-``summary.json``, ``margins.json``) follows one rule, applied by :func:`json_value` and
-:func:`dumps_json`: finite numbers are JSON numbers; ``+inf`` and ``-inf`` are the strings
-``"inf"`` and ``"-inf"`` (e.g. a gain margin without a phase crossover); ``null`` is an
-undefined or missing value (nan, None: e.g. a crossover frequency that does not exist);
-numpy scalars and arrays become numbers and lists. :func:`from_json_value` reads a number
-back (``"inf"`` -> inf, ``null`` -> nan).
+JSON. Every JSON file of the package follows one rule (``json_values.py`` states it):
+inf as ``"inf"``, nan as ``null``.
 """
 
 from __future__ import annotations
