@@ -6,9 +6,10 @@
     plant --> [noise] --> measured omega, F_p --> controller (and its observer)
     plant omega_dot, or FilteredDerivative(measured omega) --> observer
 
-The controller is a kind of :mod:`sgo_drake.diagrams.registry` (by name, or its config). The full plant holds the
-PAM at the constant pressure u0 throughout the descent. The shared pieces (disturbances,
-sensors, torque path) are :mod:`sgo_drake.diagrams.wiring`'s.
+The controller is a descent kind (:mod:`sgo_drake.diagrams.registry`), by name or config.
+The full plant holds the PAM at the constant pressure u0 throughout the descent. The
+shared pieces (start, disturbances, sensors, torque path) are
+:mod:`sgo_drake.diagrams.wiring`'s.
 """
 
 from __future__ import annotations

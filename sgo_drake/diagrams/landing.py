@@ -39,7 +39,7 @@ from sgo_drake.diagrams.wiring import (TAPS_TYPES, add_hold, add_landing_probes,
                                        log_measured_signals, log_plant_signals, start_loop)
 from sgo_drake.params import Scenario, SgoParams, check_choice, operating_point
 from sgo_drake.systems.pdt_landing_pam_controller import static_sag
-from sgo_drake.systems._checks import expect_instance
+from sgo_drake.systems.checks import expect_instance
 
 #: Initial states of a landing run (``build_landing(start=...)``).
 LANDING_STARTS = ("touchdown", "rest")

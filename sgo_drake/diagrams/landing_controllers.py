@@ -24,7 +24,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from sgo_drake.diagrams.registry import ControllerConfig, ControllerInputs, ControllerPorts
 from sgo_drake.diagrams.wiring import add_observer
 from sgo_drake.params import OperatingPoint, SgoParams, check_choice
-from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance
+from sgo_drake.systems.checks import OPERATING_POINT_HINT, expect_instance
 from sgo_drake.systems.impedance_motor_controller import ImpedanceMotorController
 from sgo_drake.systems.landing_mpc_controller import LandingMpcController
 from sgo_drake.systems.landing_pid_controller import LandingPidController

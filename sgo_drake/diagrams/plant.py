@@ -31,7 +31,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from sgo_drake.params import check_choice, SgoParams
-from sgo_drake.systems._checks import expect_instance
+from sgo_drake.systems.checks import expect_instance
 from sgo_drake.systems.landing_support import LandingSupport
 from sgo_drake.systems.motor_drum import MotorDrum
 from sgo_drake.systems.pneumatic_muscle import PneumaticMuscle

@@ -37,7 +37,7 @@ from sgo_drake.diagrams.registry import (ControllerConfig, ControllerInputs, Con
 from sgo_drake.diagrams.signals import SignalSet
 from sgo_drake.diagrams.taps import NO_TAPS, Taps
 from sgo_drake.params import OperatingPoint, Scenario, SgoParams, operating_point
-from sgo_drake.systems._checks import expect_instance
+from sgo_drake.systems.checks import expect_instance
 from sgo_drake.systems.descent_reference import DescentReference
 from sgo_drake.systems.disturbances import DrumTorqueDisturbance, IrregularForceDisturbance
 from sgo_drake.systems.pdt_observer import PdTDisturbanceObserver, check_sample_period

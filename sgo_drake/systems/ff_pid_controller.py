@@ -12,8 +12,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import FfPidParams
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, ObserverParams, RigParams
-from sgo_drake._scalar import clip
-from sgo_drake.systems._checks import expect_instances
+from sgo_drake.scalar import clip
+from sgo_drake.systems.checks import expect_instances
 from sgo_drake.systems.pdt_descent_controller import closed_loop_pole
 from sgo_drake.systems.pdt_observer import linear_gain
 

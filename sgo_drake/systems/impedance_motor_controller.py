@@ -4,7 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import LandingControllerParams, RigParams
-from sgo_drake.systems._checks import expect_instances
+from sgo_drake.systems.checks import expect_instances
 
 IMPEDANCE_INPUTS = ("x1", "x1_dot", "x2", "x2_dot", "cable_force", "d_hat")
 

@@ -19,7 +19,7 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 
 from sgo_drake.params import (ActuatorLimits, LandingOfMpcParams, OperatingPoint, RigParams,
                               SupportParams)
-from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
+from sgo_drake.systems.checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.of_mpc_controller import (ESTIMATE_GROUP, QP_SOLVERS, STATS_GROUP,
                                                  MpcLeafSystem)
 from sgo_drake.systems.of_mpc_controller import STAT_NAMES  # noqa: F401 (re-exported)

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from sgo_drake._scalar import clip
+from sgo_drake.scalar import clip
 from sgo_drake.params import LandingFfPidParams
 from sgo_drake.params import (ActuatorLimits, DescentControllerParams, LandingControllerParams,
                               OperatingPoint, RigParams)
-from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
+from sgo_drake.systems.checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.pdt_descent_controller import closed_loop_pole
 
 

@@ -4,8 +4,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import SupportParams
-from sgo_drake.systems._checks import expect_instance
-from sgo_drake._scalar import ite, smax
+from sgo_drake.systems.checks import expect_instance
+from sgo_drake.scalar import ite, smax
 
 
 def support_force(support: SupportParams, x2, x2_dot):

@@ -4,7 +4,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams
-from sgo_drake.systems._checks import expect_instance
+from sgo_drake.systems.checks import expect_instance
 
 MOTOR_DRUM_VARIANTS = ("full", "reduced")
 

@@ -20,7 +20,7 @@ from pydrake.systems.framework import LeafSystem
 
 from sgo_drake.params import OfMpcParams
 from sgo_drake.params import ActuatorLimits, RigParams
-from sgo_drake.systems._checks import expect_instances
+from sgo_drake.systems.checks import expect_instances
 
 QP_SOLVERS = {"clarabel": ClarabelSolver, "osqp": OsqpSolver}
 

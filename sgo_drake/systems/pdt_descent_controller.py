@@ -4,8 +4,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, RigParams
-from sgo_drake.systems._checks import expect_instances
-from sgo_drake._scalar import carrying, clip, ite, sign, smax
+from sgo_drake.systems.checks import expect_instances
+from sgo_drake.scalar import carrying, clip, ite, sign, smax
 
 
 def _weights(controller: DescentControllerParams):

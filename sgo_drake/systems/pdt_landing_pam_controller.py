@@ -12,8 +12,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import (ActuatorLimits, LandingControllerParams, OperatingPoint,
                               PamParams, RigParams, SupportParams)
-from sgo_drake._scalar import carrying, clip, ite, sign, smax
-from sgo_drake.systems._checks import OPERATING_POINT_HINT, expect_instance, expect_instances
+from sgo_drake.scalar import carrying, clip, ite, sign, smax
+from sgo_drake.systems.checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.landing_support import support_force
 
 PAM_LAW_INPUTS = ("x1", "x1_dot", "x2", "x2_dot")

@@ -6,7 +6,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ObserverParams, RigParams
-from sgo_drake.systems._checks import expect_instances
+from sgo_drake.systems.checks import expect_instances
 
 OBSERVER_FORMS = ("descent", "load_cell")
 

@@ -7,7 +7,7 @@ from pydrake.systems.framework import (EventStatus, LeafSystem_, UnrestrictedUpd
                                        WitnessFunctionDirection)
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from sgo_drake._scalar import carrying, ite
+from sgo_drake.scalar import carrying, ite
 
 PHASE_SUPERVISOR_MODES = ("witness", "input", "detect")
 
@@ -154,7 +154,7 @@ def PhaseSupervisor_(T):
 
         def _carrying_phase_command(self, context, value):
             """``value``; in ``input`` mode carrying ``phase_command``'s derivatives
-            (:func:`~sgo_drake._scalar.carrying`), so that every output has some even when
+            (:func:`~sgo_drake.scalar.carrying`), so that every output has some even when
             the routed inputs are constants."""
             if self.mode in WITNESS_MODES:
                 return value

@@ -4,8 +4,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import PamParams
-from sgo_drake.systems._checks import expect_instance
-from sgo_drake._scalar import smax
+from sgo_drake.systems.checks import expect_instance
+from sgo_drake.scalar import smax
 
 
 def pam_force(pam: PamParams, x1, x1_dot, x2, x2_dot, u):

@@ -3,7 +3,7 @@
 Drake's ``Linearize`` crashes the interpreter (SIGSEGV) on an exported output that depends
 on neither state nor input; every analysis output vector therefore carries a last *guard*
 element (``taps.export_signals``), which ``linearize(..., guarded=True)`` drops. The laws'
-side of the same Drake behaviour is ``sgo_drake._scalar.carrying``
+side of the same Drake behaviour is ``sgo_drake.scalar.carrying``
 (``tests/systems/test_scalar.py``)."""
 
 import signal

@@ -1,6 +1,6 @@
-"""``sgo_drake._scalar``: one law for every scalar type, and the one Linearize workaround.
+"""``sgo_drake.scalar``: one law for every scalar type, and the one Linearize workaround.
 
-:func:`~sgo_drake._scalar.carrying` gives a constant picked by a law (a limit, a zero
+:func:`~sgo_drake.scalar.carrying` gives a constant picked by a law (a limit, a zero
 branch, a routed constant input) its source's AutoDiffXd derivative layout. The first test
 shows the Drake behaviour that needs it: ``Linearize`` of a system whose output has empty
 derivatives kills the interpreter (SIGSEGV). When that test fails, the installed Drake no
@@ -16,14 +16,14 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Variable
 
-from sgo_drake._scalar import carrying, clip, ite, smax
+from sgo_drake.scalar import carrying, clip, ite, smax
 
 SCRIPT = textwrap.dedent("""
     import sys
     from pydrake.systems.framework import LeafSystem_
     from pydrake.systems.primitives import Linearize
     from pydrake.systems.scalar_conversion import TemplateSystem
-    from sgo_drake._scalar import carrying
+    from sgo_drake.scalar import carrying
 
     CARRY = sys.argv[1] == "carrying"
 

@@ -20,8 +20,9 @@ def carrying(value, source):
     (SIGSEGV) on an output whose AutoDiffXd derivatives are empty, which a law gives when
     it picks a constant (a limit, a zero force) or routes an input Linearize does not
     differentiate; ``value + 0 source`` has ``source``'s derivatives, all zero. For floats
-    it is ``value`` itself, for an Expression the constant ``value``. ``tests/systems/test_scalar.py`` shows the
-    Drake behaviour, so it is clear when this can go.
+    it is ``value`` itself, for an Expression the constant ``value``.
+    ``tests/systems/test_scalar.py`` shows the Drake behaviour, so it is clear when this
+    can go.
     """
     if isinstance(value, (int, float)) and isinstance(source, (int, float)):
         return value
