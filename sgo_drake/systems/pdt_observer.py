@@ -121,6 +121,8 @@ def PdTDisturbanceObserver_(T):
                 self.cable_force_port = self.DeclareVectorInputPort("cable_force", 1)
                 input_tickets.add(self.input_port_ticket(self.cable_force_port.get_index()))
 
+            # its only event is the periodic update: the compiled backend may copy it to C++
+            self.sampled_law = self.is_discrete
             if self.is_discrete:
                 self.DeclareDiscreteState(1)
                 self.DeclarePeriodicDiscreteUpdateEvent(self.sample_period, 0.0,

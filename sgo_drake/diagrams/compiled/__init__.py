@@ -15,9 +15,11 @@ Drake ``SymbolicVectorSystem``\\ s, evaluated in C++:
 
 ``u`` are the outputs of the systems that are *not* fused, which are copied unchanged into
 the new diagram (``Clone``, or the system's own ``fresh_copy``): the touchdown detector's
-witness, sampled laws and zero-order holds, random sources, QP controllers, the logger. So
-hybrid parts stay exact, and the result is a Drake ``Diagram`` run by the same
-``Simulator``, integrators and ``SimulatorConfig``.
+witness, zero-order holds, random sources, QP controllers, the logger. A sampled law that
+declares ``sampled_law`` (its only event one periodic discrete update: the sampled PdT
+observer) is copied into C++ instead, a ``ZeroOrderHold`` fed by its own update law
+(``sampled.py``). So hybrid parts stay exact, sampled laws still sample, and the result is
+a Drake ``Diagram`` run by the same ``Simulator``, integrators and ``SimulatorConfig``.
 
 Fusing the whole diagram costs less than keeping one C++ block per source system: for the
 lunar descent loop a derivative evaluation takes about 2.7 us fused against 12 us with one

@@ -19,6 +19,7 @@ from sgo_drake.diagrams.compiled.flat_view import FlatView
 from sgo_drake.diagrams.compiled.fusible import (CompileError, copy_system, fusion_check,
                                                  is_python_system)
 from sgo_drake.diagrams.compiled.fusion import Fusion, choose_cuts
+from sgo_drake.diagrams.compiled.sampled import sampled_law_check, sampled_law_copy
 
 
 @dataclass
@@ -36,6 +37,8 @@ class CompiledLoop:
     states: dict = field(default_factory=dict)
     #: name of each SymbolicVectorSystem added -> (inputs, state, dynamics, output)
     expressions: dict = field(default_factory=dict)
+    #: sampled Python laws copied as discrete SymbolicVectorSystems (``sampled.py``)
+    sampled: list = field(default_factory=list)
     _source_systems: list = field(default_factory=list)
 
     def system(self, source_system):
@@ -149,7 +152,12 @@ def _compile_diagram(diagram: FlatView, result: CompiledLoop):
     for system in systems:  # the systems that are not fused, in their order
         if id(system) in fusion.fused_ids:
             continue
-        new = copy_system(system)
+        new = sampled_law_copy(system) if sampled_law_check(system) is None else None
+        if new is None:
+            new = copy_system(system)
+        else:  # a sampled law, now in C++
+            result.kept.pop(diagram.paths[id(system)], None)
+            result.sampled.append(diagram.paths[id(system)])
         result._source_systems.append(system)
         builder.AddSystem(new)
         new_of[id(system)] = new
