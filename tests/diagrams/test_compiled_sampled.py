@@ -63,3 +63,31 @@ def test_only_a_declared_sampled_law_is_copied():
     assert "sampled_law" in sampled_law_check(continuous)
     mpc = OutputFeedbackMpcController(RigParams())
     assert "sampled_law" in sampled_law_check(mpc)  # a QP per period: it stays Python
+
+
+def test_drake_discrete_symbolic_vector_system_aborts_in_a_continuous_diagram():
+    """Why the sampled copy is a ZeroOrderHold and stateless laws, not one discrete
+    SymbolicVectorSystem: shown on the installed Drake in a subprocess. When this test
+    fails, the discrete SymbolicVectorSystem can replace them (``sampled.py``)."""
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent("""
+        from pydrake.symbolic import Variable
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.primitives import Integrator, SymbolicVectorSystem
+        x = Variable("x")
+        builder = DiagramBuilder()
+        law = builder.AddSystem(SymbolicVectorSystem(state=[x], dynamics=[0.5 * x],
+                                                     output=[x], time_period=0.1))
+        integrator = builder.AddSystem(Integrator(1))
+        builder.Connect(law.get_output_port(), integrator.get_input_port())
+        diagram = builder.Build()
+        diagram.EvalTimeDerivatives(diagram.CreateDefaultContext())
+        print("no abort")
+    """)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode != 0 and "no abort" not in run.stdout
+    assert "time_period_ == 0.0" in run.stderr
