@@ -5,12 +5,26 @@ through :func:`ite`, which uses ``pydrake.symbolic.if_then_else`` only when need
 AutoDiffXd comparisons return ``bool``, so the chosen branch keeps its derivatives.
 """
 
+import sys
+
 from pydrake.symbolic import Expression, Formula, Variable
 from pydrake.symbolic import if_then_else as _sym_if_then_else
 from pydrake.symbolic import max as _sym_max
 from pydrake.symbolic import min as _sym_min
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 _SYMBOLIC = (Expression, Variable)
+
+
+def template_system(name: str, module_name: str):
+    """``TemplateSystem.define(name)`` for a system defined in module ``module_name``
+    (pass ``__name__``): Drake's decorator with its ``scope`` given.
+
+    Without ``scope``, pydrake finds the defining module with ``inspect.stack()``, which
+    reads the source of every frame on the stack. While the package imports, that cost
+    about 40 ms per system: 16 systems, 0.7 s of every process's start.
+    """
+    return TemplateSystem.define(name, scope=sys.modules[module_name])
 
 
 def carrying(value, source):

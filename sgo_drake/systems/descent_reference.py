@@ -3,13 +3,13 @@
 import math
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams
+from sgo_drake.scalar import template_system
 from sgo_drake.systems.checks import expect_instance
 
 
-@TemplateSystem.define("DescentReference_")
+@template_system("DescentReference_", __name__)
 def DescentReference_(T):
     class Impl(LeafSystem_[T]):
         """Reference of a descent at the simulated gravity ``a_r`` (a source, no inputs).

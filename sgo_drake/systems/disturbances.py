@@ -12,7 +12,8 @@ import numbers
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
+
+from sgo_drake.scalar import template_system
 
 #: Drum torque disturbances as (amplitude [N m], frequency [Hz]) of sin(2 pi f t) terms.
 DRUM_DISTURBANCES = {
@@ -106,7 +107,7 @@ def max_rate(kind: str, scale: float = 1.0, step: float = 1e-5) -> float:
     return float(np.max(np.abs(drum_disturbance_rate(kind, t, scale)), initial=0.0))
 
 
-@TemplateSystem.define("DrumTorqueDisturbance_")
+@template_system("DrumTorqueDisturbance_", __name__)
 def DrumTorqueDisturbance_(T):
     class Impl(LeafSystem_[T]):
         """Torque disturbance d at the drum (paper Section 4.1), a source system::
@@ -191,7 +192,7 @@ def _grid(duration, step):
     return np.linspace(0.0, duration, n + 1)
 
 
-@TemplateSystem.define("IrregularForceDisturbance_")
+@template_system("IrregularForceDisturbance_", __name__)
 def IrregularForceDisturbance_(T):
     class Impl(LeafSystem_[T]):
         """Seeded band-limited irregular force on the load (paper Section 5B, "irregular

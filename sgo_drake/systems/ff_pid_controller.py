@@ -8,11 +8,10 @@ paper eq. 7, at the bandwidth of PdTRC's boundary layer).
 from __future__ import annotations
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import FfPidParams
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, ObserverParams, RigParams
-from sgo_drake.scalar import clip
+from sgo_drake.scalar import clip, template_system
 from sgo_drake.systems.checks import expect_instances
 from sgo_drake.systems.pdt_descent_controller import closed_loop_pole
 from sgo_drake.systems.pdt_observer import linear_gain
@@ -67,7 +66,7 @@ def ffpid_gains(rig: RigParams = RigParams(),
     return kp, ki, 0.0
 
 
-@TemplateSystem.define("FeedforwardPidController_")
+@template_system("FeedforwardPidController_", __name__)
 def FeedforwardPidController_(T):
     class Impl(LeafSystem_[T]):
         """FF-PID: nominal-model feedforward plus PID on the speed error (no observer).

@@ -1,15 +1,15 @@
 """Impedance law of the torque motor in the landing buffering phase (paper eqs. 24-26, R-11)."""
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import LandingControllerParams, RigParams
+from sgo_drake.scalar import template_system
 from sgo_drake.systems.checks import expect_instances
 
 IMPEDANCE_INPUTS = ("x1", "x1_dot", "x2", "x2_dot", "cable_force", "d_hat")
 
 
-@TemplateSystem.define("ImpedanceMotorController_")
+@template_system("ImpedanceMotorController_", __name__)
 def ImpedanceMotorController_(T):
     class Impl(LeafSystem_[T]):
         """Motor torque after touchdown: the drum follows the load like a spring-damper.

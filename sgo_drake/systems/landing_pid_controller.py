@@ -11,9 +11,8 @@ import math
 from dataclasses import dataclass
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
-from sgo_drake.scalar import clip
+from sgo_drake.scalar import clip, template_system
 from sgo_drake.params import LandingFfPidParams
 from sgo_drake.params import (ActuatorLimits, DescentControllerParams, LandingControllerParams,
                               OperatingPoint, RigParams)
@@ -77,7 +76,7 @@ def landing_pid_gains(rig: RigParams = RigParams(),
                            motor_kp=inertia * landing.k_p, motor_kd=inertia * landing.k_v)
 
 
-@TemplateSystem.define("LandingPidController_")
+@template_system("LandingPidController_", __name__)
 def LandingPidController_(T):
     class Impl(LeafSystem_[T]):
         """FF-PID after touchdown: force PID on the PAM, slack PD plus ``r F_p`` on the motor.

@@ -1,11 +1,10 @@
 """One-sided elastic landing support under the load (docs/model.md section 2.3)."""
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import SupportParams
+from sgo_drake.scalar import ite, smax, template_system
 from sgo_drake.systems.checks import expect_instance
-from sgo_drake.scalar import ite, smax
 
 
 def support_force(support: SupportParams, x2, x2_dot):
@@ -14,7 +13,7 @@ def support_force(support: SupportParams, x2, x2_dot):
     return ite(x2 < 0, pushing, 0.0)
 
 
-@TemplateSystem.define("LandingSupport_")
+@template_system("LandingSupport_", __name__)
 def LandingSupport_(T):
     class Impl(LeafSystem_[T]):
         """Spring-damper support that only pushes (the F_g of paper eq. 9)::

@@ -1,15 +1,15 @@
 """Torque motor, reducer and drum (paper eqs. 7 and 8)."""
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams
+from sgo_drake.scalar import template_system
 from sgo_drake.systems.checks import expect_instance
 
 MOTOR_DRUM_VARIANTS = ("full", "reduced")
 
 
-@TemplateSystem.define("MotorDrum_")
+@template_system("MotorDrum_", __name__)
 def MotorDrum_(T):
     class Impl(LeafSystem_[T]):
         """Drum side of the rig, driven by the reducer-output torque.

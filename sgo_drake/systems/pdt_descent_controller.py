@@ -1,11 +1,10 @@
 """Predefined-time robust descent controller (paper eqs. 20 and 22; docs/model.md R-7, R-8)."""
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ActuatorLimits, DescentControllerParams, RigParams
+from sgo_drake.scalar import carrying, clip, ite, sign, smax, template_system
 from sgo_drake.systems.checks import expect_instances
-from sgo_drake.scalar import carrying, clip, ite, sign, smax
 
 
 def _weights(controller: DescentControllerParams):
@@ -15,7 +14,7 @@ def _weights(controller: DescentControllerParams):
             controller.beta * lam ** (1.0 + dl / 2.0))
 
 
-@TemplateSystem.define("PdTDescentController_")
+@template_system("PdTDescentController_", __name__)
 def PdTDescentController_(T):
     class Impl(LeafSystem_[T]):
         """PdT robust controller (PdTRC) of the descent, with the PdTDO estimate.

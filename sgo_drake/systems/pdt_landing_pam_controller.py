@@ -8,11 +8,10 @@ docs/model.md section 4.3 that inverts the force map f_y (eq. 10) for a constant
 import math
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import (ActuatorLimits, LandingControllerParams, OperatingPoint,
                               PamParams, RigParams, SupportParams)
-from sgo_drake.scalar import carrying, clip, ite, sign, smax
+from sgo_drake.scalar import carrying, clip, ite, sign, smax, template_system
 from sgo_drake.systems.checks import OPERATING_POINT_HINT, expect_instance, expect_instances
 from sgo_drake.systems.landing_support import support_force
 
@@ -35,7 +34,7 @@ def landing_gain(landing: LandingControllerParams) -> float:
     return math.pi / (landing.eta_L * landing.T_d * math.sqrt(landing.alpha * landing.beta))
 
 
-@TemplateSystem.define("PdTLandingPamController_")
+@template_system("PdTLandingPamController_", __name__)
 def PdTLandingPamController_(T):
     class Impl(LeafSystem_[T]):
         """PdT sliding-mode pressure law of the PAM after touchdown (paper eqs. 27-29).
@@ -232,7 +231,7 @@ def boundary_layer_slope(landing: LandingControllerParams, boundary_layer: float
 MIN_PRESSURE_GAIN = 1e-9
 
 
-@TemplateSystem.define("ForceTrackingPamController_")
+@template_system("ForceTrackingPamController_", __name__)
 def ForceTrackingPamController_(T):
     class Impl(LeafSystem_[T]):
         """PAM pressure that makes f_y equal a force set point (docs/model.md section 4.3).

@@ -3,9 +3,9 @@
 import math
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import ObserverParams, RigParams
+from sgo_drake.scalar import template_system
 from sgo_drake.systems.checks import expect_instances
 
 OBSERVER_FORMS = ("descent", "load_cell")
@@ -23,7 +23,7 @@ SAMPLED_LINEARIZATION_HINT = (
     "(params.sensors.sample_period = 0: continuous observer, no torque hold)")
 
 
-@TemplateSystem.define("PdTDisturbanceObserver_")
+@template_system("PdTDisturbanceObserver_", __name__)
 def PdTDisturbanceObserver_(T):
     class Impl(LeafSystem_[T]):
         """Predefined-time disturbance observer (PdTDO) of paper eq. (15).

@@ -5,9 +5,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import (EventStatus, LeafSystem_, UnrestrictedUpdateEvent,
                                        WitnessFunctionDirection)
-from pydrake.systems.scalar_conversion import TemplateSystem
 
-from sgo_drake.scalar import carrying, ite
+from sgo_drake.scalar import carrying, ite, template_system
 
 PHASE_SUPERVISOR_MODES = ("witness", "input", "detect")
 
@@ -20,7 +19,7 @@ DESCENT, LANDING = 0, 1
 ROUTED_INPUTS = ("tau_descent", "tau_landing", "pressure_descent", "pressure_landing")
 
 
-@TemplateSystem.define("PhaseSupervisor_")
+@template_system("PhaseSupervisor_", __name__)
 def PhaseSupervisor_(T):
     class Impl(LeafSystem_[T]):
         """Routes the descent or the landing commands to the rig, by phase.

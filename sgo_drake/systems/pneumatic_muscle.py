@@ -1,11 +1,10 @@
 """Pneumatic artificial muscle between the cable and the load (paper eq. 10)."""
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import PamParams
+from sgo_drake.scalar import smax, template_system
 from sgo_drake.systems.checks import expect_instance
-from sgo_drake.scalar import smax
 
 
 def pam_force(pam: PamParams, x1, x1_dot, x2, x2_dot, u):
@@ -19,7 +18,7 @@ def pam_force(pam: PamParams, x1, x1_dot, x2, x2_dot, u):
     return smax(pam.force_unclamped(x_p, x_p_dot, u), 0.0)
 
 
-@TemplateSystem.define("PneumaticMuscle_")
+@template_system("PneumaticMuscle_", __name__)
 def PneumaticMuscle_(T):
     class Impl(LeafSystem_[T]):
         """PAM force from its length, length rate and pressure (paper eq. 10)::

@@ -3,10 +3,11 @@
 import math
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
+
+from sgo_drake.scalar import template_system
 
 
-@TemplateSystem.define("FilteredDerivative_")
+@template_system("FilteredDerivative_", __name__)
 def FilteredDerivative_(T):
     class Impl(LeafSystem_[T]):
         """First-order filtered derivative of a scalar signal, ``s / (T s + 1)``.

@@ -1,13 +1,13 @@
 """The suspended load (paper eq. 9)."""
 
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from sgo_drake.params import RigParams
+from sgo_drake.scalar import template_system
 from sgo_drake.systems.checks import expect_instance
 
 
-@TemplateSystem.define("SuspendedLoad_")
+@template_system("SuspendedLoad_", __name__)
 def SuspendedLoad_(T):
     class Impl(LeafSystem_[T]):
         """Load of mass ``M = m_l + m_s`` hanging on the PAM (paper eq. 9)::

@@ -77,3 +77,29 @@ def test_a_law_that_picks_a_constant_still_carries_derivatives(law):
     got = law(AutoDiffXd(-5.0, [1.0, 0.0]))  # each law picks its constant at u = -5
     assert isinstance(got, AutoDiffXd) and got.derivatives().size == 2
     assert list(got.derivatives()) == [0.0, 0.0]
+
+
+DEFINE_COUNT_SCRIPT = textwrap.dedent("""
+    import pkgutil, importlib
+    import pydrake.systems.scalar_conversion as sc
+    calls = []
+    original = sc._get_module_from_stack
+    sc._get_module_from_stack = lambda *a: calls.append(1) or original(*a)
+    import sgo_drake.systems
+    names = [m.name for m in pkgutil.iter_modules(sgo_drake.systems.__path__)]
+    for name in names:
+        importlib.import_module("sgo_drake.systems." + name)
+    from sgo_drake.systems.motor_drum import MotorDrum_
+    assert MotorDrum_._scope is importlib.import_module("sgo_drake.systems.motor_drum")
+    print(len(names), len(calls))
+""")
+
+
+def test_the_systems_templates_are_defined_with_their_module_as_scope():
+    """``template_system`` passes ``scope``: pydrake's ``TemplateSystem.define`` then does
+    not search the call stack (``inspect.stack()``, about 40 ms a system during import)."""
+    out = subprocess.run([sys.executable, "-c", DEFINE_COUNT_SCRIPT], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    modules, stack_searches = map(int, out.stdout.split())
+    assert modules >= 15 and stack_searches == 0
