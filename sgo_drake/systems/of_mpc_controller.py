@@ -20,6 +20,7 @@ from pydrake.systems.framework import LeafSystem
 
 from sgo_drake.params import OfMpcParams
 from sgo_drake.params import ActuatorLimits, RigParams
+from sgo_drake.systems.box_qp import box_qp
 from sgo_drake.systems.checks import expect_instances
 
 QP_SOLVERS = {"clarabel": ClarabelSolver, "osqp": OsqpSolver}
@@ -191,12 +192,20 @@ class MpcLeafSystem(LeafSystem):
         result = self.solver.Solve(self.prog, None, self.solver_options)
         return result, time.perf_counter() - start
 
-    def _period_solution(self, gradient):
+    #: solve periods with an active bound by :func:`~sgo_drake.systems.box_qp.box_qp` (exact;
+    #: the solver only if it does not settle), where its method settles (module docstring)
+    active_set = False
+
+    def _period_solution(self, gradient, first: bool = False):
         """(the QP's variables or None, wall time [s]) for this period's ``gradient``: in
-        closed form when no bound is active (``closed_form``), else by the solver."""
+        closed form when no bound is active (``closed_form``), then by the active-set
+        method (``active_set``), else by the solver. ``first``: the run's first period (the
+        active-set method then starts without the previous period's active set)."""
         if self.closed_form:
             start = time.perf_counter()
             w = self.closed_form_solution(gradient)
+            if w is None and self.active_set:
+                w = self._active_set_solution(gradient, first)
             if w is not None:
                 self.linear_cost.evaluator().UpdateCoefficients(gradient, 0.0)
                 return w, time.perf_counter() - start
@@ -227,6 +236,19 @@ class MpcLeafSystem(LeafSystem):
         w = -(self._hessian_inverse @ gradient)
         lower, upper = self._variable_bounds
         return w if ((w >= lower) & (w <= upper)).all() else None
+
+    def _active_set_solution(self, gradient, first: bool):
+        # the previous period's active set is only a first guess (the solution is unique
+        # and its KKT conditions are checked), so it may live outside the context; each run
+        # starts without it, so that a run's result does not depend on the runs before
+        lower, upper = self._variable_bounds
+        found = box_qp(self.hessian, gradient, lower, upper,
+                       unconstrained=-(self._hessian_inverse @ gradient),
+                       guess=None if first else getattr(self, "_active_guess", None))
+        if found is None:
+            return None
+        w, self._active_guess = found
+        return w
 
     def fresh_copy(self):
         """An equal, unconnected controller for another diagram (a float-only Python
@@ -277,7 +299,10 @@ class OutputFeedbackMpcController(MpcLeafSystem):
     ``q = tracking_weight`` [1/(rad/s)^2], ``r = torque_rate_weight`` [1/(N m)^2]; only the
     ratio ``r / q`` matters (the cost is normalised for the solver). The Hessian and the
     bounds are constant: the program is built once here, and each period only the linear
-    cost's coefficients are updated (``LinearCost.UpdateCoefficients``).
+    cost's coefficients are updated (``LinearCost.UpdateCoefficients``). A period with no
+    bound active takes the unconstrained minimiser; one with a bound active, the exact
+    active-set method of :mod:`sgo_drake.systems.box_qp`; the solver runs only if that
+    does not settle (or always, with ``closed_form=False``).
 
     **Tuning** (defaults ``r / q = 1e-6 (rad/s)^2/(N m)^2``, ``N = 20``, ``h = 1 ms``).
     With perfect state, ``r / q = 1e-6`` puts the two control roots at ``|z| = 0.35``, an
@@ -329,6 +354,8 @@ class OutputFeedbackMpcController(MpcLeafSystem):
                           "ofmpc_linear_model(...) (its unconstrained law, a discrete "
                           "LinearModel at dt = h); linearize_closed_loop does so for "
                           "controller 'ofmpc'")
+
+    active_set = True  # its QP settles in a few iterations (sgo_drake.systems.box_qp)
 
     def __init__(self, rig: RigParams = RigParams(), mpc: OfMpcParams = OfMpcParams(),
                  limits: ActuatorLimits = ActuatorLimits(), initial_omega: float = 0.0,
@@ -445,7 +472,7 @@ class OutputFeedbackMpcController(MpcLeafSystem):
         reference = (self.omega_ref_port.Eval(context)[0],
                      self.omega_ref_dot_port.Eval(context)[0])
         U, wall = self._period_solution(self.gradient(x_hat[0], x_hat[1], tau_prev,
-                                                      *reference))
+                                                      *reference), first)
         tau = float("nan") if U is None else float(U[0])
         if math.isfinite(tau):
             lo, hi = self.limits.tau_min, self.limits.tau_max
