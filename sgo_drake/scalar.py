@@ -22,7 +22,8 @@ def template_system(name: str, module_name: str):
 
     Without ``scope``, pydrake finds the defining module with ``inspect.stack()``, which
     reads the source of every frame on the stack. While the package imports, that cost
-    about 40 ms per system: 16 systems, 0.7 s of every process's start.
+    40-60 ms per system: importing the diagrams took 2.43 s with it and takes 1.53 s
+    without (median of 8, pydrake, matplotlib and scipy already loaded).
     """
     return TemplateSystem.define(name, scope=sys.modules[module_name])
 

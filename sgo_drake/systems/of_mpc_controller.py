@@ -203,9 +203,10 @@ class MpcLeafSystem(LeafSystem):
         active-set method then starts without the previous period's active set)."""
         if self.closed_form:
             start = time.perf_counter()
-            w = self.closed_form_solution(gradient)
+            unconstrained, feasible = self._unconstrained_minimiser(gradient)
+            w = unconstrained if feasible else None
             if w is None and self.active_set:
-                w = self._active_set_solution(gradient, first)
+                w = self._active_set_solution(gradient, unconstrained, first)
             if w is not None:
                 self.linear_cost.evaluator().UpdateCoefficients(gradient, 0.0)
                 return w, time.perf_counter() - start
@@ -221,6 +222,13 @@ class MpcLeafSystem(LeafSystem):
         inverse = scipy.linalg.cho_solve(scipy.linalg.cho_factor(self.hessian), np.eye(n))
         self._hessian_inverse = 0.5 * (inverse + inverse.T)
         self._variable_bounds = (np.asarray(lower, float), np.asarray(upper, float))
+        self._active_guess = None  # the last active set box_qp found (a first guess)
+
+    def _unconstrained_minimiser(self, gradient):
+        """(``-H^-1 g``, whether it meets every bound)."""
+        w = -(self._hessian_inverse @ gradient)
+        lower, upper = self._variable_bounds
+        return w, bool(((w >= lower) & (w <= upper)).all())
 
     def closed_form_solution(self, gradient):
         """The QP's variables at its unconstrained minimiser ``-H^-1 g`` if that meets every
@@ -233,18 +241,16 @@ class MpcLeafSystem(LeafSystem):
         tests check the two agree. ``closed_form=False`` (constructor) always calls the
         solver.
         """
-        w = -(self._hessian_inverse @ gradient)
-        lower, upper = self._variable_bounds
-        return w if ((w >= lower) & (w <= upper)).all() else None
+        w, feasible = self._unconstrained_minimiser(gradient)
+        return w if feasible else None
 
-    def _active_set_solution(self, gradient, first: bool):
+    def _active_set_solution(self, gradient, unconstrained, first: bool):
         # the previous period's active set is only a first guess (the solution is unique
         # and its KKT conditions are checked), so it may live outside the context; each run
         # starts without it, so that a run's result does not depend on the runs before
         lower, upper = self._variable_bounds
-        found = box_qp(self.hessian, gradient, lower, upper,
-                       unconstrained=-(self._hessian_inverse @ gradient),
-                       guess=None if first else getattr(self, "_active_guess", None))
+        found = box_qp(self.hessian, gradient, lower, upper, unconstrained=unconstrained,
+                       guess=None if first else self._active_guess)
         if found is None:
             return None
         w, self._active_guess = found
