@@ -162,6 +162,60 @@ def test_each_fused_law_comes_from_its_leaf_system_and_the_state_is_the_same():
                                    rtol=1e-12, atol=1e-12)
 
 
+def _observer_derivative(compiled) -> str:
+    _, state, dynamics, _ = compiled.expressions["compiled_dynamics"]
+    observer = [n for n, v in enumerate(state) if v.get_name().startswith("pdt_observer")]
+    assert len(observer) == 1
+    return dynamics[observer[0]].to_string()
+
+
+def test_expanding_cancels_the_torque_the_observer_subtracts_and_keeps_the_values(
+        monkeypatch):
+    """The PdT observer (eq. 14) reads the drum's acceleration, which holds the motor
+    torque, and subtracts the torque again: once expanded, its fused derivative no longer
+    holds the controller law (eq. 22, whose fractional powers print as ``pow``), and the
+    derivatives are the same numbers to rounding."""
+    import sgo_drake.diagrams.compiled.build as compiled_build
+
+    loop = build(resolve_run("descent-moon", plant="reduced", disturbance="d2"), cache=False)
+    compiled = compile_loop(loop, cache=False)
+    assert "pow(" not in _observer_derivative(compiled)
+    with monkeypatch.context() as patch:  # composed as wired, not expanded: the law is there
+        patch.setattr(compiled_build, "expanded_if_smaller", lambda e: np.asarray(e))
+        assert "pow(" in _observer_derivative(compile_loop(loop, cache=False))
+    source = loop.create_context()
+    target = compiled.context_like(source)
+    for t in (0.0, 0.37, 0.81):
+        source.SetTime(t)
+        target.SetTime(t)
+        xdot_py = loop.diagram.EvalTimeDerivatives(source).CopyToVector()
+        xdot_c = compiled.diagram.EvalTimeDerivatives(target).CopyToVector()
+        for system in (loop.plant.motor_drum, loop.systems["observer"]):
+            n = system.num_continuous_states()
+            index_py = _python_index(loop.diagram, system)
+            index_c = compiled.root_state_index(system)
+            np.testing.assert_allclose(xdot_c[index_c:index_c + n],
+                                       xdot_py[index_py:index_py + n], rtol=1e-12, atol=1e-9)
+
+
+def test_expanded_keeps_if_then_else_as_terms_and_never_grows_an_expression():
+    from pydrake.symbolic import Variable, if_then_else
+
+    from sgo_drake.diagrams.compiled.expressions import expanded, expanded_if_smaller
+
+    x, y = Variable("x"), Variable("y")
+    branch = if_then_else(x > 0, (x + y) - y, y * (x - x))  # Drake cannot Expand these
+    with pytest.raises(RuntimeError, match="Not yet implemented"):
+        (branch + x).Expand()
+    # the branches are expanded on their own, and equal branches cancel as one term
+    assert expanded(branch).EqualTo(if_then_else(x > 0, x + 0.0, 0.0 * y))
+    assert expanded((branch + 2 * x) - branch).EqualTo(2 * x)
+    # a product of sums multiplied out is longer: the shorter form is kept
+    product = (x + y + 1) * (x - y + 2) * (x + 2 * y - 3)
+    kept = expanded_if_smaller([product, (x + y) - y])
+    assert kept[0].EqualTo(product) and kept[1].EqualTo(x + 0.0)
+
+
 def _python_index(diagram, system):
     from sgo_drake.analysis.simulate import root_state_index_in
 

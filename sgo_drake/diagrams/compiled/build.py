@@ -14,7 +14,8 @@ from pydrake.symbolic import MakeVectorVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
 
-from sgo_drake.diagrams.compiled.expressions import as_expressions, stack_vectors, variables_of
+from sgo_drake.diagrams.compiled.expressions import (as_expressions, expanded_if_smaller,
+                                                     stack_vectors, variables_of)
 from sgo_drake.diagrams.compiled.flat_view import FlatView
 from sgo_drake.diagrams.compiled.fusible import (CompileError, copy_system, fusion_check,
                                                  is_python_system)
@@ -277,7 +278,8 @@ def _add_fused_laws(builder, fusion: Fusion, fused: list, consumers: dict,
         """One SymbolicVectorSystem reading ``blocks`` and outputting ``outputs`` (a list of
         (key, expressions))."""
         u = stack_vectors([x if b == "x" else fusion.inputs[b] for b in blocks])
-        y = stack_vectors([value for _, value in outputs])
+        y = expanded_if_smaller(stack_vectors([value for _, value in outputs]))
+        dynamics = expanded_if_smaller(dynamics)
         law = builder.AddNamedSystem(label, SymbolicVectorSystem(
             time=fusion.t, state=state, input=u, dynamics=dynamics, output=y))
         result.expressions[label] = (u, state, dynamics, y)

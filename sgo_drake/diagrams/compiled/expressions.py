@@ -9,7 +9,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.symbolic import Expression, MakeVectorVariable, Variable, Variables
+from pydrake.symbolic import (Expression, ExpressionKind, MakeVectorVariable, Variable,
+                              Variables, if_then_else)
 
 
 @dataclass
@@ -82,3 +83,54 @@ def variables_of(expressions) -> Variables:
         if isinstance(e, Expression):
             found.insert(e.GetVariables())
     return found
+
+
+def expanded_if_smaller(expressions) -> np.ndarray:
+    """Each entry of ``expressions``, or its expanded form (:func:`expanded`) where that
+    prints shorter.
+
+    Fusing composes the laws along the wires, and terms that cancel then stay in the
+    tree: the PdT observer reads the drum's acceleration, which holds the motor torque,
+    and subtracts the torque again (eq. 14), so the whole controller law (eq. 22) is
+    evaluated twice for nothing. Expanding collects like terms (the cancelled terms go)
+    but multiplies products of sums out, which can grow an expression: the shorter form
+    is kept. The two are equal up to rounding.
+    """
+    result = []
+    for e in as_expressions(expressions):
+        candidate = expanded(e)
+        result.append(candidate if len(candidate.to_string()) < len(e.to_string()) else e)
+    return np.array(result, dtype=object)
+
+
+def expanded(e: Expression) -> Expression:
+    """``e.Expand()``, with every ``if_then_else`` kept as one term (its branches expanded
+    on their own): Drake does not expand those (drake 1.51-1.58 raise "Not yet
+    implemented"). ``e`` itself where it holds a NaN constant (which Expand refuses)."""
+    try:
+        return e.Expand()
+    except RuntimeError:
+        pass
+    atoms = {}  # printed if_then_else -> (its placeholder, the if_then_else)
+
+    def hide(e):
+        kind = e.get_kind()
+        if kind in (ExpressionKind.Constant, ExpressionKind.Var):
+            return e
+        if kind == ExpressionKind.NaN:
+            raise ValueError("NaN")
+        function, args = e.Unapply()
+        if kind == ExpressionKind.IfThenElse:
+            condition, then, otherwise = args
+            branch = if_then_else(condition, expanded(then), expanded(otherwise))
+            key = branch.to_string()
+            if key not in atoms:
+                atoms[key] = (Variable(f"branch{len(atoms)}"), branch)
+            return Expression(atoms[key][0])
+        return function(*[hide(a) if isinstance(a, Expression) else a for a in args])
+
+    try:
+        hidden = hide(e).Expand()
+    except (RuntimeError, ValueError):
+        return e
+    return hidden.Substitute({v: branch for v, branch in atoms.values()})
