@@ -38,12 +38,13 @@ class ProgressLine:
         self.last_print = None
         self.printed = False
 
-    def __call__(self, t: float) -> None:
+    def __call__(self, t: float, force: bool = False) -> None:
+        """Show ``t``; ``force``: even within ``interval_s`` of the last line (the end)."""
         now = time.perf_counter()
         wall = now - self.start
         if wall < self.delay_s:
             return
-        if self.last_print is not None and now - self.last_print < self.interval_s:
+        if not force and self.last_print is not None and now - self.last_print < self.interval_s:
             return
         self.last_print = now
         span = max(self.t_final - self.t_start, 1e-300)

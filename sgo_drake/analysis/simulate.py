@@ -148,12 +148,17 @@ def _descent_touchdown_guard(closed_loop, state_index):
     t_ideal = _ideal_touchdown(scenario)
 
     index = state_index(body)  # x2 is the body's first state
+    last = [None, None]  # (t, x2) at the watchdog's previous check
 
     def stop_when(root_context, x):
-        x2 = x[index]
+        x2, t = x[index], root_context.get_time()
+        t_last, x2_last = last
+        last[:] = t, x2
         if not x2 < 0.0:
             return None
-        t = root_context.get_time()
+        # the watchdog checks every few steps: the crossing between its last two checks
+        if t_last is not None and x2_last >= 0.0 and t > t_last:
+            t = t_last + (t - t_last) * x2_last / (x2_last - x2)
         if t < 0.5 * t_ideal:
             return (f"the run diverged: the load reached the landing support at t = {t:.4g} "
                     f"s, long before the touchdown of a drop from h = {scenario.h:g} m at a_r "
@@ -256,16 +261,15 @@ def simulate(closed_loop, t_final: float | None = None,
         line = ProgressLine(t_final, label=f"sgo-drake ({closed_loop.phase})",
                             t_start=context.get_time())
     guard = _descent_touchdown_guard(closed_loop, state_index)
-    # the guard's touchdown time is reported to the step near the ideal touchdown
-    watchdog = Watchdog(diagram, budget, t_final=t_final, then=line, stop_when=guard,
-                        stop_when_every_step_after=(0.5 * _ideal_touchdown(scenario)
-                                                    if guard is not None else math.inf))
+    watchdog = Watchdog(diagram, budget, t_final=t_final, then=line, stop_when=guard)
     simulator.set_monitor(watchdog.monitor)
     start = time.perf_counter()
     try:
         with watchdog:
             simulator.Initialize()
             simulator.AdvanceTo(t_final)
+        if line is not None and line.printed:  # the watchdog shows it every few steps only
+            line(context.get_time(), force=True)
     except (RuntimeError, WatchdogStop) as err:
         t_now = context.get_time()
         reason = watchdog.reason or f"simulation failed at t = {t_now:.6g} s: {err}"

@@ -100,19 +100,18 @@ class Watchdog:
     ends the run as "reached termination", so the caller must check it.
     """
 
-    #: the state, ``stop_when`` and the budgets are checked every this many steps (at every
-    #: step once ``stop_when_every_step_after`` is passed, and with a progress line ``then``):
-    #: the full check costs about 4 us a step, a quarter of a compiled descent run
+    #: the state, ``stop_when``, the budgets and the progress line are checked at the first
+    #: step and then every this many steps: the full check costs about 15 us a step in
+    #: Python, a whole compiled descent step about 20 us; a step that is not checked costs
+    #: only the call (about 3 us)
     CHECK_EVERY = 8
 
     def __init__(self, system, budget: RunBudget, t_final: float | None = None,
-                 state_names=None, then=None, stop_when=None,
-                 stop_when_every_step_after: float = math.inf):
+                 state_names=None, then=None, stop_when=None):
         self.system, self.budget, self.then = system, budget, then
         # fn(root_context, x) -> reason or None: the run's own end (x: the root's
         # continuous state vector, already read for the finiteness check)
         self.stop_when = stop_when
-        self.stop_when_every_step_after = float(stop_when_every_step_after)
         self.t_final = t_final
         self._t0 = 0.0
         self.state_names = list(state_names) if state_names is not None else None
@@ -120,6 +119,7 @@ class Watchdog:
         self.steps = 0
         self.tiny = 0
         self.last_t = None
+        self._last_checked_step = 0
         self._progress_t = -math.inf
         self._progress_wall = None
         self._start = None
@@ -139,18 +139,21 @@ class Watchdog:
         return EventStatus.ReachedTermination(self.system, reason)
 
     def monitor(self, context):
-        t = context.get_time()
-        if self.steps == 0:
-            self._t0 = t
-        self.steps += 1
-        budget = self.budget
-        if self.last_t is not None:
-            self.tiny = self.tiny + 1 if t - self.last_t < budget.min_step_size else 0
-        self.last_t = t
-        if self.steps % self.CHECK_EVERY and self.then is None and \
-                not t >= self.stop_when_every_step_after and \
-                self.tiny < budget.max_tiny_steps and self.steps <= budget.max_steps:
+        steps = self.steps = self.steps + 1
+        if steps % self.CHECK_EVERY and steps > 1:
             return _SUCCEEDED
+        return self._check(context, steps)
+
+    def _check(self, context, steps: int):
+        t = context.get_time()
+        budget = self.budget
+        if self.last_t is None:
+            self._t0 = t
+        else:  # the steps since the last check count as tiny if their mean is below the floor
+            window = steps - self._last_checked_step
+            self.tiny = self.tiny + window if t - self.last_t < window * budget.min_step_size \
+                else 0
+        self.last_t, self._last_checked_step = t, steps
         now = time.perf_counter()
         self._last_step_wall = now
         if t - self._progress_t >= budget.min_step_size:
@@ -173,8 +176,9 @@ class Watchdog:
                               f"t = {self._progress_t:.6g} s in {budget.stall_s:g} s of wall "
                               "time (a non-finite or extremely stiff derivative)")
         if self.tiny >= budget.max_tiny_steps:
-            return self._fail(f"the run stalled: {self.tiny} integrator steps in a row "
-                              f"shorter than {budget.min_step_size:g} s at t = {t:.6g} s "
+            return self._fail(f"the run stalled: {budget.max_tiny_steps} integrator steps in "
+                              f"a row shorter than {budget.min_step_size:g} s on average at "
+                              f"t = {t:.6g} s "
                               "(a stiff or chattering law: use a sampled controller or an "
                               "implicit integrator)")
         if self.steps > budget.max_steps:

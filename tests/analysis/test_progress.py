@@ -9,6 +9,7 @@ import pytest
 
 from sgo_drake import Scenario, SgoParams, build_descent, simulate
 from sgo_drake.analysis.progress import ProgressLine, wants_progress
+from sgo_drake.analysis.watchdog import Watchdog
 
 
 class _Tty(io.StringIO):
@@ -36,9 +37,10 @@ def test_simulate_reports_progress_through_the_monitor_up_to_t_final():
     params, scenario = SgoParams(), Scenario(target="moon", t_final=0.05)
     loop = build_descent(params, scenario, controller="pdtrc", plant="reduced")
     line = ProgressLine(0.05, label="test", stream=buf, delay_s=0.0, interval_s=0.0)
-    simulate(loop, progress=line)
+    result = simulate(loop, progress=line)
     lines = buf.getvalue().splitlines()
-    assert len(lines) > 10  # one per integrator step (interval 0)
+    # one per check of the watchdog (interval 0), which is every CHECK_EVERY steps
+    assert len(lines) >= result.info["integrator_steps"] // Watchdog.CHECK_EVERY > 3
     assert all(x.startswith("test: simulated ") for x in lines)
     assert lines[-1].startswith("test: simulated 0.05 of 0.05 s (100 %)")
     assert "\r" not in buf.getvalue()  # not a terminal: whole lines, no rewriting
