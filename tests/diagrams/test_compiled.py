@@ -200,6 +200,7 @@ def test_expanding_cancels_the_torque_the_observer_subtracts_and_keeps_the_value
 
 def test_expanded_keeps_if_then_else_as_terms_and_never_grows_an_expression():
     from pydrake.symbolic import Variable, if_then_else
+    from pydrake.symbolic import max as symbolic_max
 
     from sgo_drake.diagrams.compiled.expressions import expanded, expanded_if_smaller
 
@@ -210,6 +211,16 @@ def test_expanded_keeps_if_then_else_as_terms_and_never_grows_an_expression():
     # the branches are expanded on their own, and equal branches cancel as one term
     assert expanded(branch).EqualTo(if_then_else(x > 0, x + 0.0, 0.0 * y))
     assert expanded((branch + 2 * x) - branch).EqualTo(2 * x)
+    # a polynomial in a branch (the PAM force in the phase-switched pressure, eq. 7) is
+    # collected in it: the branch is evaluated once, and the value is the same
+    pressure = if_then_else(x > 0, x * y, y)
+    force = symbolic_max((3 + 2 * pressure) * x + (1 - pressure) * y + 5 * pressure, 0.0)
+    assert force.to_string().count("if (") == 3
+    collected_force = expanded(force)
+    assert collected_force.to_string().count("if (") == 1
+    for point in ({x: 0.3, y: -2.0}, {x: -1.5, y: 4.0}, {x: 2.0, y: 7.0}):
+        assert collected_force.Evaluate(point) == pytest.approx(force.Evaluate(point),
+                                                                rel=1e-14)
     # a product of sums multiplied out is longer: the shorter form is kept
     product = (x + y + 1) * (x - y + 2) * (x + 2 * y - 3)
     kept = expanded_if_smaller([product, (x + y) - y])

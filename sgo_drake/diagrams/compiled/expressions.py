@@ -9,8 +9,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.symbolic import (Expression, ExpressionKind, MakeVectorVariable, Variable,
-                              Variables, if_then_else)
+from pydrake.symbolic import (Expression, ExpressionKind, MakeVectorVariable, Polynomial,
+                              Variable, Variables, if_then_else)
 
 
 @dataclass
@@ -133,4 +133,28 @@ def expanded(e: Expression) -> Expression:
         hidden = hide(e).Expand()
     except (RuntimeError, ValueError):
         return e
-    return hidden.Substitute({v: branch for v, branch in atoms.values()})
+    placeholders = [v for v, _ in atoms.values()]
+    return collected(hidden, placeholders).Substitute(
+        {v: branch for v, branch in atoms.values()})
+
+
+def collected(e: Expression, variables: list) -> Expression:
+    """``e`` in Horner form in each of ``variables`` where it is a polynomial in it, so that
+    each appears once: a law's ``if_then_else`` (the phase switch of the pressure command)
+    read by a polynomial (the PAM force, eq. 7) is then evaluated once, not once a term."""
+    if not variables:
+        return e
+    p, rest = variables[0], variables[1:]
+    if not e.GetVariables().include(p):
+        return collected(e, rest)
+    try:
+        coefficients = Polynomial(e, Variables([p])).monomial_to_coefficient_map()
+    except RuntimeError:  # p inside a function (max, pow, ...): collect in its arguments
+        function, args = e.Unapply()
+        return function(*[collected(a, variables) if isinstance(a, Expression) else a
+                          for a in args])
+    by_degree = {m.total_degree(): collected(c, rest) for m, c in coefficients.items()}
+    result = Expression(0.0)
+    for degree in range(max(by_degree), -1, -1):
+        result = result * p + by_degree.get(degree, Expression(0.0))
+    return result
