@@ -11,6 +11,7 @@ from pydrake.symbolic import Expression, Formula, Variable
 from pydrake.symbolic import if_then_else as _sym_if_then_else
 from pydrake.symbolic import max as _sym_max
 from pydrake.symbolic import min as _sym_min
+import pydrake.common.cpp_template as _cpp_template
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 _SYMBOLIC = (Expression, Variable)
@@ -23,9 +24,36 @@ def template_system(name: str, module_name: str):
     Without ``scope``, pydrake finds the defining module with ``inspect.stack()``, which
     reads the source of every frame on the stack. While the package imports, that cost
     40-60 ms per system: importing the diagrams took 2.43 s with it and takes 1.53 s
-    without (median of 8, pydrake, matplotlib and scipy already loaded).
+    without (median of 8, pydrake, matplotlib and scipy already loaded). Each
+    instantiation (float, AutoDiffXd, Expression: made when a diagram first converts)
+    searches the stack twice more inside pydrake; :class:`_ScopedTemplateSystem` has
+    those searches read the caller's frame instead.
     """
-    return TemplateSystem.define(name, scope=sys.modules[module_name])
+    return _ScopedTemplateSystem.define(name, scope=sys.modules[module_name])
+
+
+def _module_of_frame(frame: int = 2):
+    """What ``pydrake.common.cpp_template._get_module_from_stack`` returns (the module of
+    the frame ``frame`` levels up), read from that frame's globals: no ``inspect.stack()``,
+    which reads the source of every frame on the stack (20-60 ms deep in a run)."""
+    return sys.modules.get(sys._getframe(frame).f_globals.get("__name__"))
+
+
+class _ScopedTemplateSystem(TemplateSystem):
+    """``TemplateSystem`` whose instantiations find their module without a stack search.
+
+    pydrake's ``_on_add`` makes two ``TemplateMethod`` objects without a scope, so each searches
+    the stack for its caller's module (``pydrake.systems.scalar_conversion``); while it
+    runs, that search reads the caller's frame instead, then the original is restored.
+    """
+
+    def _on_add(self, param, cls, skip_rename):
+        saved = _cpp_template._get_module_from_stack
+        _cpp_template._get_module_from_stack = _module_of_frame
+        try:
+            return TemplateSystem._on_add(self, param, cls, skip_rename)
+        finally:
+            _cpp_template._get_module_from_stack = saved
 
 
 def carrying(value, source):

@@ -103,3 +103,50 @@ def test_the_systems_templates_are_defined_with_their_module_as_scope():
     assert out.returncode == 0, out.stderr
     modules, stack_searches = map(int, out.stdout.split())
     assert modules >= 15 and stack_searches == 0
+
+
+INSTANTIATE_COUNT_SCRIPT = textwrap.dedent("""
+    import pydrake.common.cpp_template as cpp_template
+    from pydrake.autodiffutils import AutoDiffXd
+    from pydrake.symbolic import Expression
+    from pydrake.systems.scalar_conversion import TemplateSystem
+    from sgo_drake.systems.motor_drum import MotorDrum_
+    original = cpp_template._get_module_from_stack
+    calls = []
+
+    def counting(frame=2):  # one frame deeper than pydrake's: ask for one more
+        calls.append(1)
+        return original(frame + 1)
+
+    cpp_template._get_module_from_stack = counting
+    drum = MotorDrum_[float]()
+    drum.ToAutoDiffXd(), drum.ToSymbolic()
+    print(len(calls))
+    assert cpp_template._get_module_from_stack is counting  # ours restored pydrake's
+
+    @TemplateSystem.define("Reference_")  # pydrake's own: the scope its methods get
+    def Reference_(T):
+        class Impl(MotorDrum_[T]):
+            def _construct(self, converter=None):
+                MotorDrum_[T].__init__(self, converter=converter)
+
+            def _construct_copy(self, other, converter=None):
+                Impl._construct(self, converter=converter)
+        return Impl
+
+    expected = Reference_[Expression].ToScalarType._scope
+    assert MotorDrum_[Expression].ToScalarType._scope is expected, expected
+    assert MotorDrum_[AutoDiffXd].ToAutoDiffXd.__module__ == \\
+        Reference_[AutoDiffXd].ToAutoDiffXd.__module__
+""")
+
+
+def test_instantiating_a_system_for_autodiff_and_expression_searches_no_stack():
+    """pydrake's ``_on_add`` makes two ``TemplateMethod`` objects that search the stack for a
+    module (20-60 ms each deep in a run: 72 of them cost about 1.5 s of ``reproduce``);
+    ours read the caller's frame, give the methods the same scope, and restore pydrake."""
+    out = subprocess.run([sys.executable, "-c", INSTANTIATE_COUNT_SCRIPT],
+                         capture_output=True, text=True, timeout=120)
+    assert int(out.stdout.split()[0]) == 0, out.stdout
+    assert out.returncode == 0, out.stderr
+
