@@ -104,6 +104,20 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, constrained_layout
 plt = SimpleNamespace(subplots=subplots)
 
 
+def log_y(ax) -> None:
+    """A log y axis whose minor ticks mark 2 and 5 of each decade.
+
+    Matplotlib's default marks every integer multiple (8 a decade), and each mark is a
+    Tick of five artists, laid out at every draw: on the descent figures' seven-decade
+    panels those 200-odd marks took about 40 % of the drawing time (descent-d2: 2.5 s of
+    savefig with them, 1.6 s with 2 and 5 only). The major ticks and labels are unchanged.
+    """
+    from matplotlib.ticker import LogLocator
+
+    ax.set_yscale("log")
+    ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+
+
 def save_figure(fig, path, dpi: int = 120) -> None:
     """Write ``fig`` to ``path`` (the format from its extension)."""
     fig.savefig(path, dpi=dpi)
@@ -290,7 +304,7 @@ def descent_panels(ax_signed, ax_force, ax_velocity, runs, *, T_p=None, T_o=None
     claims = [c for c in claims if T_p is not None or not c.endswith("after_Tp")]
     for ax, peaks, kind in ((ax_force, peaks_f, "descent_force"),
                             (ax_velocity, peaks_v, "descent_velocity")):
-        ax.set_yscale("log")
+        log_y(ax)
         mine = [c for c in claims if c.startswith(kind)]
         limits = _log_limits(peaks, [CLAIMS[c][0] for c in mine])
         if limits:

@@ -159,6 +159,22 @@ def test_descent_figures_separate_the_controllers_on_log_axes(figures):
         assert "max after T_p" in ax.get_title(loc="left")
 
 
+def test_log_panels_mark_2_and_5_of_each_decade_between_the_decades(figures):
+    """The minor ticks of the log panels sit at 2 and 5 of each decade only (one Tick of
+    five artists each, laid out at every draw); the decades keep their labels."""
+    fig, _ = figures["descent-d2"]
+    log_axes = [ax for ax in fig.axes if ax.get_yscale() == "log"]
+    assert len(log_axes) == 4
+    for ax in log_axes:
+        low, high = ax.get_ylim()
+        minor = [v for v in ax.yaxis.get_minorticklocs() if low <= v <= high]
+        assert minor
+        mantissas = {round(v / 10 ** math.floor(math.log10(v) + 1e-9), 6) for v in minor}
+        assert mantissas <= {2.0, 5.0}, mantissas
+        decades = [v for v in ax.yaxis.get_majorticklocs() if low <= v <= high]
+        assert len(decades) >= 2
+
+
 def test_landing_panels_are_zoomed_on_the_landing(figures):
     fig, results = figures["landing"]
     for scenario, t_end in (("mission-moon", 2.2), ("mission-mars", 1.8)):

@@ -28,7 +28,7 @@ import textwrap
 import numpy as np
 
 from sgo_drake.plotting import (claim_band, controller_label, controller_style,
-                                event_line, landing_events, landing_window, subplots)
+                                event_line, landing_events, landing_window, log_y, subplots)
 from sgo_drake.studies.report import (BOOLEAN_METRICS, SPEC_BOUNDS, cell_number, spec_bound,
                                      unique_runs_in_order)
 
@@ -200,7 +200,7 @@ def metric_vs_parameter_figure(spec, rows: list, metric: str | None = None,
     log_axis = values.size > 1 and values.min() > 0 and values.max() > 100 * values.min()
     for ax, name in zip(axes, parameters):
         if log_axis:
-            ax.set_yscale("log")
+            log_y(ax)
         for j, c in enumerate(_controllers(spec, ok)):
             sel = _of(ok, c)
             style = controller_style(c, j) if c is not None else {"color": "C0"}
