@@ -14,6 +14,10 @@ import sys
 import time
 
 
+#: thread counts of the BLAS libraries numpy and scipy may load, set to 1 in each worker
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def spawn_pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
     """A ``ProcessPoolExecutor`` of ``workers`` spawned processes that die with this one."""
     import multiprocessing
@@ -57,6 +61,12 @@ def worker_init(parent_pid: int) -> None:
     import signal
     import threading
 
+    # one BLAS thread a worker (before numpy loads): the pool already runs a process per
+    # core, the linear algebra here is small (the OF-MPCs' QPs), and idle OpenBLAS threads
+    # spin on the cores the other workers need (reproduce: 19 -> 18 s). A value the user
+    # set is kept.
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if not die_with_parent():
         threading.Thread(target=_watch_parent, args=(parent_pid,),

@@ -278,3 +278,19 @@ def test_worker_initializer_asks_to_die_with_the_parent():
     assert out[0] == "True"  # Ctrl-C is left to the parent
     if sys.platform.startswith("linux"):
         assert out[1] == str(int(signal.SIGKILL))
+
+
+def test_a_worker_runs_one_blas_thread_unless_the_user_set_a_count():
+    """Each pool worker is one process per core: its BLAS gets one thread (idle OpenBLAS
+    threads spin on the other workers' cores), set before numpy loads; a count the user
+    set stays."""
+    code = ("import os, sys; from sgo_drake.workers import worker_init; "
+            "worker_init(os.getppid()); import numpy; "
+            "print(os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'])")
+    env = {k: v for k, v in ENV.items() if not k.endswith("_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, check=True).stdout.split()
+    assert out == ["1", "1"]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**env, "OMP_NUM_THREADS": "3"}, check=True).stdout.split()
+    assert out == ["1", "3"]
