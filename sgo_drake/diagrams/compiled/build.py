@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.symbolic import MakeVectorVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
+from pydrake.systems.primitives import (Demultiplexer, Multiplexer, SymbolicVectorSystem,
+                                        VectorLogSink)
 
 from sgo_drake.diagrams.compiled.expressions import (as_expressions, expanded_if_smaller,
                                                      stack_vectors, variables_of)
@@ -306,9 +307,22 @@ def _add_fused_laws(builder, fusion: Fusion, fused: list, consumers: dict,
         return MakeVectorVariable(1, "constant"), as_expressions([0.0])
 
     state, derivative = (x, xdot) if len(x) else dummy_state()
-    core_outputs = ([("x", as_expressions(x))] if x_needed else []) + \
-        [(k, cuts[k]) for k in core_cuts] + [(k, consumed[k]) for k in state_only]
-    add_law("compiled_dynamics", state, derivative, list(reads(xdot)), core_outputs)
+    # no cut, and only loggers read the fused signals: the dynamics system outputs them
+    # itself (its output is then evaluated only when the logger publishes), one
+    # SymbolicVectorSystem fewer with its constant state and input mux, so fewer caches
+    # for each state change to invalidate (d2 descent 108 -> 95 ms, FF-PID 19.7 -> 16.7)
+    only_logged = not cuts and bool(consumed) and all(
+        sinks and all(isinstance(sink.get_system(), VectorLogSink) for sink in sinks)
+        for _, _, sinks in consumers.values())
+    if only_logged:
+        core_outputs = [(k, consumed[k]) for k in consumed]
+        core_reads = reads(stack_vectors([xdot] + [value for _, value in core_outputs]))
+        groups = {}
+    else:
+        core_outputs = ([("x", as_expressions(x))] if x_needed else []) + \
+            [(k, cuts[k]) for k in core_cuts] + [(k, consumed[k]) for k in state_only]
+        core_reads = reads(xdot)
+    add_law("compiled_dynamics", state, derivative, list(core_reads), core_outputs)
     core = builder.GetSubsystemByName("compiled_dynamics")
     offset = 0
     for s in fused:  # stateless ones too: each fused system is found here

@@ -86,8 +86,7 @@ def variables_of(expressions) -> Variables:
 
 
 def expanded_if_smaller(expressions) -> np.ndarray:
-    """Each entry of ``expressions``, or its expanded form (:func:`expanded`) where that
-    prints shorter.
+    """Each entry of ``expressions`` :func:`simplified`: expanded where that prints shorter.
 
     Fusing composes the laws along the wires, and terms that cancel then stay in the
     tree: the PdT observer reads the drum's acceleration, which holds the motor torque,
@@ -96,46 +95,77 @@ def expanded_if_smaller(expressions) -> np.ndarray:
     but multiplies products of sums out, which can grow an expression: the shorter form
     is kept. The two are equal up to rounding.
     """
-    result = []
-    for e in as_expressions(expressions):
-        candidate = expanded(e)
-        result.append(candidate if len(candidate.to_string()) < len(e.to_string()) else e)
-    return np.array(result, dtype=object)
+    return np.array([simplified(e) for e in as_expressions(expressions)], dtype=object)
+
+
+_BRANCH = "if ("  # how an if_then_else prints
+
+
+def simplified(e: Expression) -> Expression:
+    """The shorter of ``e`` and its expansion (:func:`expanded`), the branches of each
+    ``if_then_else`` simplified the same way first.
+
+    The rule is the same for a branch as for a whole signal, so a routed signal (the
+    phase supervisor's ``tau = if_then_else(landed, tau_landing, tau_descent)``) takes
+    the very expression of the signal it routes, and the two log equal to the bit.
+    """
+    if _BRANCH not in e.to_string():
+        try:
+            candidate = e.Expand()
+        except RuntimeError:  # a NaN constant, which Expand refuses: as it is
+            return e
+        return candidate if len(candidate.to_string()) < len(e.to_string()) else e
+    atoms = {}
+    try:
+        hidden = _hide_branches(e, atoms)
+    except ValueError:
+        return e
+    plain = _restore_branches(hidden, atoms)
+    try:
+        candidate = _restore_branches(
+            collected(hidden.Expand(), [v for v, _ in atoms.values()]), atoms)
+    except RuntimeError:
+        return plain
+    return candidate if len(candidate.to_string()) < len(plain.to_string()) else plain
 
 
 def expanded(e: Expression) -> Expression:
-    """``e.Expand()``, with every ``if_then_else`` kept as one term (its branches expanded
-    on their own): Drake does not expand those (drake 1.51-1.58 raise "Not yet
+    """``e.Expand()``, with every ``if_then_else`` kept as one term (its branches
+    :func:`simplified` on their own) and ``e`` collected in each of them
+    (:func:`collected`): Drake does not expand those (drake 1.51-1.58 raise "Not yet
     implemented"). ``e`` itself where it holds a NaN constant (which Expand refuses)."""
+    atoms = {}
     try:
-        return e.Expand()
-    except RuntimeError:
-        pass
-    atoms = {}  # printed if_then_else -> (its placeholder, the if_then_else)
-
-    def hide(e):
-        kind = e.get_kind()
-        if kind in (ExpressionKind.Constant, ExpressionKind.Var):
-            return e
-        if kind == ExpressionKind.NaN:
-            raise ValueError("NaN")
-        function, args = e.Unapply()
-        if kind == ExpressionKind.IfThenElse:
-            condition, then, otherwise = args
-            branch = if_then_else(condition, expanded(then), expanded(otherwise))
-            key = branch.to_string()
-            if key not in atoms:
-                atoms[key] = (Variable(f"branch{len(atoms)}"), branch)
-            return Expression(atoms[key][0])
-        return function(*[hide(a) if isinstance(a, Expression) else a for a in args])
-
-    try:
-        hidden = hide(e).Expand()
+        hidden = _hide_branches(e, atoms).Expand()
     except (RuntimeError, ValueError):
         return e
-    placeholders = [v for v, _ in atoms.values()]
-    return collected(hidden, placeholders).Substitute(
-        {v: branch for v, branch in atoms.values()})
+    return _restore_branches(collected(hidden, [v for v, _ in atoms.values()]), atoms)
+
+
+def _hide_branches(e: Expression, atoms: dict) -> Expression:
+    """``e`` with each ``if_then_else`` replaced by a placeholder variable; ``atoms``:
+    printed if_then_else -> (its placeholder, the if_then_else, its branches simplified).
+    Raises ValueError on a NaN constant."""
+    kind = e.get_kind()
+    if kind in (ExpressionKind.Constant, ExpressionKind.Var) or \
+            _BRANCH not in e.to_string():
+        if kind == ExpressionKind.NaN:
+            raise ValueError("NaN")
+        return e
+    function, args = e.Unapply()
+    if kind == ExpressionKind.IfThenElse:
+        condition, then, otherwise = args
+        branch = if_then_else(condition, simplified(then), simplified(otherwise))
+        key = branch.to_string()
+        if key not in atoms:
+            atoms[key] = (Variable(f"branch{len(atoms)}"), branch)
+        return Expression(atoms[key][0])
+    return function(*[_hide_branches(a, atoms) if isinstance(a, Expression) else a
+                      for a in args])
+
+
+def _restore_branches(e: Expression, atoms: dict) -> Expression:
+    return e.Substitute({v: branch for v, branch in atoms.values()}) if atoms else e
 
 
 def collected(e: Expression, variables: list) -> Expression:
