@@ -74,13 +74,15 @@ def test_the_catalog_lists_the_registered_controllers_and_the_backends():
     assert BACKENDS == COMPILED_BACKENDS == ("compiled", "python")
 
 
-def test_the_cli_parser_is_built_without_pydrake_scipy_or_matplotlib():
+def test_the_cli_parser_is_built_without_pydrake_scipy_matplotlib_or_numpy():
+    """numpy too (a fifth of ``--help`` when the study, animate and identify parsers loaded
+    their packages' code): the subpackages load their names on first use."""
     import subprocess
     import sys
 
     code = ("import sys; from sgo_drake.cli import make_parser; make_parser(); "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
-            "('pydrake', 'scipy', 'matplotlib')))")
+            "('pydrake', 'scipy', 'matplotlib', 'numpy')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"

@@ -246,7 +246,7 @@ def make_parser() -> argparse.ArgumentParser:
     from sgo_drake.visualization.cli import add_animate_parser  # no Meshcat until it runs
 
     add_animate_parser(sub)
-    from sgo_drake.identification.command import add_identify_parser
+    from sgo_drake.identification.parser import add_identify_parser
 
     add_identify_parser(sub)  # sgo-drake identify (issue 17): code in sgo_drake/identification
     from sgo_drake.studies.command import add_study_parser

@@ -8,11 +8,12 @@
 - ``sgo-drake identify`` (:mod:`sgo_drake.identification.command`).
 """
 
-from sgo_drake.identification.core import (DRUM_PARAMETERS, PAM_PARAMETERS, FitResult,
-                                           IdentificationError, identify, identify_drum,
-                                           identify_pam, read_log)
-from sgo_drake.identification.excitation import ExcitationLog, excitation_log
+from sgo_drake.lazy import lazy_names
 
-__all__ = ["DRUM_PARAMETERS", "PAM_PARAMETERS", "ExcitationLog", "FitResult",
-           "IdentificationError", "excitation_log", "identify", "identify_drum",
-           "identify_pam", "read_log"]
+_CORE = ["DRUM_PARAMETERS", "PAM_PARAMETERS", "FitResult", "IdentificationError", "identify",
+         "identify_drum", "identify_pam", "read_log"]
+_EXCITATION = ["ExcitationLog", "excitation_log"]
+__all__ = sorted(_CORE + _EXCITATION)
+
+# from their modules on first use (``sgo_drake.lazy``)
+__getattr__, __dir__ = lazy_names(__name__, {"core": _CORE, "excitation": _EXCITATION})

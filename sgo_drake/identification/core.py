@@ -47,10 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Free parameters of each model (those a fit estimates unless fixed).
-PAM_PARAMETERS = ("f1", "f2", "k11", "k12", "k21", "k22", "b11", "b12")
-DRUM_PARAMETERS = ("J_L", "c_r")
-MODELS = ("pam", "drum", "rig")
+from sgo_drake.identification.names import DRUM_PARAMETERS, MODELS, PAM_PARAMETERS, UNITS
 
 #: What to excite so a parameter is determined (error messages).
 EXCITE_HINT = {"f1": "load the PAM at several pressures and lengths",
@@ -62,11 +59,6 @@ EXCITE_HINT = {"f1": "load the PAM at several pressures and lengths",
                "b12": "move the PAM at several pressures more",
                "J_L": "vary the drum speed more (a torque chirp)",
                "c_r": "run the drum at several speeds"}
-
-#: Units of the parameters (report).
-UNITS = {"f1": "N", "f2": "N/bar", "k11": "N/m", "k12": "N/(m bar)", "k21": "N/m^2",
-         "k22": "N/(m^2 bar)", "b11": "N s/m", "b12": "N s/(m bar)", "J_L": "kg m^2",
-         "c_r": "N m s/rad"}
 
 COLLINEARITY_MIN = 1e-7
 RELATIVE_SE_MAX = 0.01

@@ -6,9 +6,13 @@ overrides, what varies and how, the metrics to keep, the run count and seed;
 ``results.csv`` row by row; :func:`load_results` reads it as a pandas DataFrame.
 """
 
-from sgo_drake.studies.report import load_results, summarize
-from sgo_drake.studies.runner import execute_run, run_study
-from sgo_drake.studies.spec import SpecError, StudySpec, load_spec
+from sgo_drake.lazy import lazy_names
 
 __all__ = ["SpecError", "StudySpec", "execute_run", "load_results", "load_spec",
            "run_study", "summarize"]
+
+# from their modules on first use (``sgo_drake.lazy``): the CLI's parser imports
+# ``studies.command``, and ``report`` loads numpy
+__getattr__, __dir__ = lazy_names(__name__, {
+    "report": ["load_results", "summarize"], "runner": ["execute_run", "run_study"],
+    "spec": ["SpecError", "StudySpec", "load_spec"]})
