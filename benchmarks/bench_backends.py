@@ -23,6 +23,9 @@ d. ``compiled, best``: the compiled diagram with the Drake integrator and max st
    the selection runs, else that one is kept. The selection table says which passed and
    which won.
 
+e. ``floor``: Drake's own cost of a step, for scale: a SymbolicVectorSystem of as many
+   states with x' = -x, logged as wide and as often, on the scenario's config.
+
 Each repeat runs every way once, in turn (a, b, c, c', d, a, b, ...), so a slow spell of the
 shared machine falls on all ways alike; the tables give medians. No timing is an
 assertion: nothing fails because the machine is slow.
@@ -125,6 +128,35 @@ def scipy_way(model, t_final, max_step):
     return wall, len(sol.t) - 1, sol.nfev, sol
 
 
+def floor_way(closed_loop, sim, t_final):
+    """Drake's own cost of a step, for scale: a SymbolicVectorSystem with as many states as
+    the loop and trivial dynamics (x' = -x), logged as wide and as often by a
+    VectorLogSink, on the same Simulator config, no watchdog. (wall, steps, evals)."""
+    from pydrake.symbolic import MakeVectorVariable
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput, SymbolicVectorSystem
+
+    n = closed_loop.diagram.num_continuous_states()
+    x = MakeVectorVariable(n, "x")
+    width = len(closed_loop.signal_names)
+    builder = DiagramBuilder()
+    law = builder.AddSystem(SymbolicVectorSystem(
+        state=x, dynamics=-x, output=np.array([x[k % n] for k in range(width)])))
+    LogVectorOutput(law.get_output_port(0), builder, closed_loop.build_args["log_period"])
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    context.SetContinuousState(np.ones(n))
+    simulator = Simulator(diagram, context)
+    ApplySimulatorConfig(sim, simulator)
+    context.SetAccuracy(sim.accuracy)
+    start = time.perf_counter()
+    simulator.AdvanceTo(t_final)
+    wall = time.perf_counter() - start
+    integrator = simulator.get_integrator()
+    return wall, integrator.get_num_steps_taken(), integrator.get_num_derivative_evaluations()
+
+
 def select_integrator(closed_loop, config, t_final, tries):
     """Time each candidate (scheme, max step) on the compiled diagram; pick the fastest at
     equal accuracy. Returns (choice, rows).
@@ -205,6 +237,7 @@ def bench_loop(name, t_final, repeats, select_tries):
         "scipy RK45": lambda: scipy_way(model, tf, np.inf)[:3],
         "scipy RK45, max_step 1e-3": lambda: scipy_way(model, tf, 1e-3)[:3],
         "compiled, best": lambda: drake_way(closed_loop, "compiled", choice["sim"], tf)[:3],
+        "floor": lambda: floor_way(closed_loop, default, tf),
     }
     walls = {way: [] for way in ways}
     counts = {}
@@ -229,7 +262,8 @@ def median(values) -> float:
 def print_report(results, repeats, quick):
     labels = {"python": "a. Python diagram", "compiled": "b. compiled",
               "scipy RK45": "c. scipy RK45", "scipy RK45, max_step 1e-3":
-              "c'. scipy RK45, max_step 1e-3", "compiled, best": "d. compiled, best"}
+              "c'. scipy RK45, max_step 1e-3", "compiled, best": "d. compiled, best",
+              "floor": "e. Drake floor (trivial law, same logger and config)"}
     print("## 1. Wall time per way (median of "
           f"{repeats} repeat{'s' if repeats > 1 else ''}, ways alternated)\n")
     rows = []
@@ -264,6 +298,21 @@ def print_report(results, repeats, quick):
                  "compiled / compiled best", "compile [ms]", "first compiled call, "
                  "compile + run [ms]", "max |omega compiled - omega python| [rad/s]"], rows))
     print("\nscipy is the RK45 row without max_step (way c).\n")
+
+    print("## 2b. Cost of one step: the compiled loop against Drake's floor\n")
+    rows = []
+    for r in results:
+        m = {way: median(w) for way, w in r["walls"].items()}
+        steps, evals = r["counts"]["compiled"]
+        f_steps, f_evals = r["counts"]["floor"]
+        rows.append([r["name"], f"{m['compiled'] / steps * 1e6:.1f}",
+                     f"{m['compiled'] / evals * 1e6:.2f}", f"{m['floor'] / f_steps * 1e6:.1f}",
+                     f"{f_steps}", f"{m['floor'] / m['compiled']:.2f}"])
+    print(table(["loop", "compiled [us/step]", "compiled [us/derivative]",
+                 "floor [us/step]", "floor steps", "floor / compiled (wall)"], rows))
+    print("\nThe floor (way e) is a SymbolicVectorSystem of as many states with x' = -x, "
+          "logged as wide and as often, on the same config: what Drake's Simulator, "
+          "integrator, caches and logger cost per step before any law is evaluated.\n")
 
     print("## 3. Choice of the Drake integrator for way d (compiled, accuracy "
           f"{ACCURACY:g})\n")
