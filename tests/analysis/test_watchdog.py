@@ -140,3 +140,33 @@ def test_a_huge_but_finite_state_is_not_called_non_finite():
             context.SetTime(0.1 + 1e-3 * k)
             watchdog.monitor(context)
     assert watchdog.reason.startswith("the run diverged: state x[0] became non-finite at t = ")
+
+
+def _tiny_step_watchdog(steps):
+    """Feed ``Watchdog.monitor`` one context whose time advances by each of ``steps``."""
+    builder = DiagramBuilder()
+    builder.AddSystem(_Scalar(lambda x: 0.0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    watchdog = Watchdog(diagram, RunBudget(max_tiny_steps=800, min_step_size=1e-7),
+                        t_final=1.0)
+    t = 0.0
+    with watchdog:
+        for dt in steps:
+            t += dt
+            context.SetTime(t)
+            if watchdog.monitor(context).severity() != EventStatus.Succeeded().severity():
+                break
+    return watchdog
+
+
+def test_tiny_steps_are_counted_in_windows_of_checks_and_stop_a_stalled_run():
+    """The full check runs every CHECK_EVERY steps: a window whose steps are shorter than
+    the floor on average counts all its steps as tiny; 800 in a row stop the run."""
+    stalled = _tiny_step_watchdog([1e-3] + [4e-8] * 2000)
+    assert stalled.reason.startswith("the run stalled: 800 integrator steps in a row shorter "
+                                     "than 1e-07 s on average at t = ")
+    assert 800 <= stalled.steps <= 800 + 2 * Watchdog.CHECK_EVERY
+    # one normal step in each window keeps the mean above the floor: not stalled
+    mixed = _tiny_step_watchdog(([4e-8] * (Watchdog.CHECK_EVERY - 1) + [1e-5]) * 250)
+    assert mixed.reason is None and mixed.steps == 250 * Watchdog.CHECK_EVERY
