@@ -198,6 +198,7 @@ def prepare_backend(closed_loop, backend: str):
     start = time.perf_counter()
     try:
         compiled = compile_loop(closed_loop)
+        compiled_context = compiled.context_like(context)
     except CompileError as err:
         message = f"compiled backend: {err}; running the Python diagram"
         warnings.warn(message, CompiledBackendFallback, stacklevel=3)
@@ -206,8 +207,8 @@ def prepare_backend(closed_loop, backend: str):
     # the compile (or cache hit) of this call: a ClosedLoop compiles once
     info.update(backend="compiled", compile_time_s=time.perf_counter() - start,
                 python_systems=dict(compiled.kept))
-    return (compiled.diagram, compiled.context_like(context),
-            compiled.system(closed_loop.logger), compiled.root_state_index, info)
+    return (compiled.diagram, compiled_context, compiled.system(closed_loop.logger),
+            compiled.root_state_index, info)
 
 
 def simulate(closed_loop, t_final: float | None = None,

@@ -227,6 +227,28 @@ def test_expanded_keeps_if_then_else_as_terms_and_never_grows_an_expression():
     assert kept[0].EqualTo(product) and kept[1].EqualTo(x + 0.0)
 
 
+def test_a_constant_source_fuses_at_its_value_and_a_context_with_another_is_refused():
+    """ConstantVectorSource values are context parameters: the compiled laws hold the value
+    as a constant, so a context holding another value must not run on them silently."""
+    from sgo_drake.diagrams.compiled import CompileError
+
+    loop = build(resolve_run("descent-moon", plant="reduced", disturbance="d2"), cache=False)
+    compiled = compile_loop(loop, cache=False)
+    assert "load_disturbance" in compiled.fused
+    assert "load_disturbance" not in {s.get_name() for s in compiled.diagram.GetSystems()}
+    source_law, = [s for s in compiled.diagram.GetSystems() if isinstance(
+        s, SymbolicVectorSystem)]
+    assert source_law.num_input_ports() == 0 or source_law.get_input_port(0).size() == 0
+    context = loop.create_context()
+    compiled.context_like(context)  # the built value: accepted
+    load, = [s for s in compiled._source_systems if s.get_name() == "load_disturbance"]
+    load.get_mutable_source_value(load.GetMyMutableContextFromRoot(context)).SetFromVector(
+        [5.0])
+    with pytest.raises(CompileError, match=r"'load_disturbance' in the context \(\[5.0\]\) "
+                                           r"is not the one compiled \(\[0.0\]\)"):
+        compiled.context_like(context)
+
+
 def _python_index(diagram, system):
     from sgo_drake.analysis.simulate import root_state_index_in
 

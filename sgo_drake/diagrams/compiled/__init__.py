@@ -2,16 +2,19 @@
 
 :func:`compile_loop` copies a built closed loop's diagram. Every system that is a pure
 continuous law (the Python LeafSystems that convert to ``symbolic::Expression`` and hold
-no discrete or abstract state, witness functions or parameters, and Drake's pure
-primitives such as ``Saturation`` and ``Multiplexer``) is *fused*: its equations, taken
-from the system itself with ``ToSymbolic()``, are composed along the diagram's wires into
-Drake ``SymbolicVectorSystem``\\ s, evaluated in C++:
+no discrete or abstract state, witness functions or parameters, Drake's pure
+primitives such as ``Saturation`` and ``Multiplexer``, and ``ConstantVectorSource``\\ s at
+their compiled value) is *fused*: its equations, taken from the system itself with
+``ToSymbolic()``, are composed along the diagram's wires, expanded where that shortens
+them (terms that cancel go), and placed in Drake ``SymbolicVectorSystem``\\ s, evaluated
+in C++:
 
 - one *dynamics* system holds every fused continuous state (``xdot = f(t, x, u)``) and
   outputs the fused signals that read no input (state and time only, no feedthrough);
 - one stateless system per set of inputs read outputs the fused signals that read those
   inputs, so the fused part's direct feedthrough is exactly the source diagram's (no new
-  algebraic loop) and Drake's output caching still evaluates each law once per step.
+  algebraic loop) and Drake's output caching still evaluates each law once per step;
+  with no cut and only the logger reading them, the dynamics system outputs them itself.
 
 ``u`` are the outputs of the systems that are *not* fused, which are copied unchanged into
 the new diagram (``Clone``, or the system's own ``fresh_copy``): the touchdown detector's
@@ -35,10 +38,10 @@ scalar-generic code (``docs/model.md``).
 from sgo_drake.catalog import BACKENDS  # noqa: F401  (re-exported)
 from sgo_drake.diagrams.compiled.build import CompiledLoop, compile_loop, root_state_index
 from sgo_drake.diagrams.compiled.expressions import LeafLaws, leaf_laws
-from sgo_drake.diagrams.compiled.fusible import (PURE_PRIMITIVES, CompileError, copy_system,
-                                                 why_not_fused)
+from sgo_drake.diagrams.compiled.fusible import (CONSTANT_SOURCES, PURE_PRIMITIVES,
+                                                 CompileError, copy_system, why_not_fused)
 from sgo_drake.diagrams.compiled.fusion import STAGE_COST_CHARS
 
-__all__ = ["BACKENDS", "PURE_PRIMITIVES", "STAGE_COST_CHARS", "CompileError", "CompiledLoop",
+__all__ = ["BACKENDS", "CONSTANT_SOURCES", "PURE_PRIMITIVES", "STAGE_COST_CHARS", "CompileError", "CompiledLoop",
            "LeafLaws", "compile_loop", "copy_system", "leaf_laws", "root_state_index",
            "why_not_fused"]

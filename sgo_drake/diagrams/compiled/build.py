@@ -18,8 +18,8 @@ from pydrake.systems.primitives import (Demultiplexer, Multiplexer, SymbolicVect
 from sgo_drake.diagrams.compiled.expressions import (as_expressions, expanded_if_smaller,
                                                      stack_vectors, variables_of)
 from sgo_drake.diagrams.compiled.flat_view import FlatView
-from sgo_drake.diagrams.compiled.fusible import (CompileError, copy_system, fusion_check,
-                                                 is_python_system)
+from sgo_drake.diagrams.compiled.fusible import (CONSTANT_SOURCES, CompileError, copy_system,
+                                                 fusion_check, is_python_system)
 from sgo_drake.diagrams.compiled.fusion import Fusion, choose_cuts
 from sgo_drake.diagrams.compiled.sampled import sampled_law_check, sampled_law_copy
 
@@ -41,6 +41,8 @@ class CompiledLoop:
     expressions: dict = field(default_factory=dict)
     #: sampled Python laws copied as discrete SymbolicVectorSystems (``sampled.py``)
     sampled: list = field(default_factory=list)
+    #: id(fused constant source) -> its value as compiled (``fusible.CONSTANT_SOURCES``)
+    constants: dict = field(default_factory=dict)
     _source_systems: list = field(default_factory=list)
 
     def system(self, source_system):
@@ -86,6 +88,15 @@ class CompiledLoop:
         if source_context.get_accuracy() is not None:
             target_context.SetAccuracy(source_context.get_accuracy())
         source = self.source.diagram
+        for old in self._source_systems:
+            if id(old) in self.constants:
+                value = old.get_source_value(old.GetMyContextFromRoot(source_context))
+                if not np.array_equal(value.CopyToVector(), self.constants[id(old)]):
+                    raise CompileError(
+                        f"the value of source {old.get_name()!r} in the context "
+                        f"({value.CopyToVector().tolist()}) is not the one compiled "
+                        f"({self.constants[id(old)].tolist()}): the compiled laws hold it as "
+                        "a constant")
         for i in range(source.num_input_ports()):
             port = source.get_input_port(i)
             if port.HasValue(source_context):
@@ -147,6 +158,9 @@ def _compile_diagram(diagram: FlatView, result: CompiledLoop):
         if reason is None:
             fused.append(system)
             result._source_systems.append(system)
+            if type(system).__name__ in CONSTANT_SOURCES:  # the context must outlive the read
+                default = system.CreateDefaultContext()
+                result.constants[id(system)] = system.get_source_value(default).CopyToVector()
         elif is_python_system(system):
             result.kept[diagram.paths[id(system)]] = reason
     fusion = choose_cuts(diagram, fused, symbolic)
