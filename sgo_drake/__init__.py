@@ -13,7 +13,7 @@ the first use of a name imports the module that defines it.
 
 from __future__ import annotations
 
-import importlib
+from sgo_drake.lazy import lazy_names
 
 __version__ = "0.2.0"
 
@@ -121,14 +121,5 @@ __all__ = ["__version__", *_EXPORTS]
 _RENAMED = {"loop_comparison_figure": "comparison_figure"}
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'sgo_drake' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), _RENAMED.get(name, name))
-    globals()[name] = value  # later lookups skip this hook
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+# the first use of a name imports its module (``sgo_drake.lazy``)
+__getattr__, __dir__ = lazy_names(__name__, _EXPORTS, _RENAMED)

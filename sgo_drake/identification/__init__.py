@@ -16,4 +16,6 @@ _EXCITATION = ["ExcitationLog", "excitation_log"]
 __all__ = sorted(_CORE + _EXCITATION)
 
 # from their modules on first use (``sgo_drake.lazy``)
-__getattr__, __dir__ = lazy_names(__name__, {"core": _CORE, "excitation": _EXCITATION})
+__getattr__, __dir__ = lazy_names(__name__, {
+    **dict.fromkeys(_CORE, f"{__name__}.core"),
+    **dict.fromkeys(_EXCITATION, f"{__name__}.excitation")})

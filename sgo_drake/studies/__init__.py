@@ -14,5 +14,6 @@ __all__ = ["SpecError", "StudySpec", "execute_run", "load_results", "load_spec",
 # from their modules on first use (``sgo_drake.lazy``): the CLI's parser imports
 # ``studies.command``, and ``report`` loads numpy
 __getattr__, __dir__ = lazy_names(__name__, {
-    "report": ["load_results", "summarize"], "runner": ["execute_run", "run_study"],
-    "spec": ["SpecError", "StudySpec", "load_spec"]})
+    **dict.fromkeys(["load_results", "summarize"], f"{__name__}.report"),
+    **dict.fromkeys(["execute_run", "run_study"], f"{__name__}.runner"),
+    **dict.fromkeys(["SpecError", "StudySpec", "load_spec"], f"{__name__}.spec")})

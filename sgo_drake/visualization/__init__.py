@@ -14,4 +14,4 @@ __all__ = ["ERROR_THRESHOLD", "STROKE_SCALE", "PoseTable", "RigGeometry", "RigRu
            "set_pose", "start_meshcat", "write_animation_html"]
 
 # from ``rig`` on first use (``sgo_drake.lazy``)
-__getattr__, __dir__ = lazy_names(__name__, {"rig": __all__})
+__getattr__, __dir__ = lazy_names(__name__, dict.fromkeys(__all__, f"{__name__}.rig"))
