@@ -109,24 +109,16 @@ def simplified(e: Expression) -> Expression:
     phase supervisor's ``tau = if_then_else(landed, tau_landing, tau_descent)``) takes
     the very expression of the signal it routes, and the two log equal to the bit.
     """
-    if _BRANCH not in e.to_string():
-        try:
-            candidate = e.Expand()
-        except RuntimeError:  # a NaN constant, which Expand refuses: as it is
-            return e
-        return candidate if len(candidate.to_string()) < len(e.to_string()) else e
     atoms = {}
     try:
         hidden = _hide_branches(e, atoms)
     except ValueError:
         return e
     plain = _restore_branches(hidden, atoms)
-    try:
-        candidate = _restore_branches(
-            collected(hidden.Expand(), [v for v, _ in atoms.values()]), atoms)
-    except RuntimeError:
+    candidate = _expanded_hidden(hidden, atoms)
+    if candidate is None or len(candidate.to_string()) >= len(plain.to_string()):
         return plain
-    return candidate if len(candidate.to_string()) < len(plain.to_string()) else plain
+    return candidate
 
 
 def expanded(e: Expression) -> Expression:
@@ -136,16 +128,26 @@ def expanded(e: Expression) -> Expression:
     implemented"). ``e`` itself where it holds a NaN constant (which Expand refuses)."""
     atoms = {}
     try:
-        hidden = _hide_branches(e, atoms).Expand()
-    except (RuntimeError, ValueError):
+        candidate = _expanded_hidden(_hide_branches(e, atoms), atoms)
+    except ValueError:
         return e
-    return _restore_branches(collected(hidden, [v for v, _ in atoms.values()]), atoms)
+    return e if candidate is None else candidate
+
+
+def _expanded_hidden(hidden: Expression, atoms: dict):
+    """``hidden`` (from :func:`_hide_branches`) expanded, collected in its placeholders and
+    with the branches put back; None where Expand refuses it (a NaN constant)."""
+    try:
+        expansion = hidden.Expand()
+    except RuntimeError:
+        return None
+    return _restore_branches(collected(expansion, [v for v, _ in atoms.values()]), atoms)
 
 
 def _hide_branches(e: Expression, atoms: dict) -> Expression:
     """``e`` with each ``if_then_else`` replaced by a placeholder variable; ``atoms``:
-    printed if_then_else -> (its placeholder, the if_then_else, its branches simplified).
-    Raises ValueError on a NaN constant."""
+    printed if_then_else -> (its placeholder, the if_then_else with its branches
+    simplified). Raises ValueError on a NaN constant."""
     kind = e.get_kind()
     if kind in (ExpressionKind.Constant, ExpressionKind.Var) or \
             _BRANCH not in e.to_string():
