@@ -139,13 +139,13 @@ class Watchdog:
         return EventStatus.ReachedTermination(self.system, reason)
 
     def monitor(self, context):
-        steps = self.steps = self.steps + 1
-        if steps % self.CHECK_EVERY and steps > 1:
+        self.steps += 1
+        if self.steps % self.CHECK_EVERY and self.steps > 1:
             return _SUCCEEDED
-        return self._check(context, steps)
+        return self._check(context)
 
-    def _check(self, context, steps: int):
-        t = context.get_time()
+    def _check(self, context):
+        t, steps = context.get_time(), self.steps
         budget = self.budget
         if self.last_t is None:
             self._t0 = t

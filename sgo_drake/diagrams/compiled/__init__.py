@@ -42,6 +42,6 @@ from sgo_drake.diagrams.compiled.fusible import (CONSTANT_SOURCES, PURE_PRIMITIV
                                                  CompileError, copy_system, why_not_fused)
 from sgo_drake.diagrams.compiled.fusion import STAGE_COST_CHARS
 
-__all__ = ["BACKENDS", "CONSTANT_SOURCES", "PURE_PRIMITIVES", "STAGE_COST_CHARS", "CompileError", "CompiledLoop",
-           "LeafLaws", "compile_loop", "copy_system", "leaf_laws", "root_state_index",
-           "why_not_fused"]
+__all__ = ["BACKENDS", "CONSTANT_SOURCES", "PURE_PRIMITIVES", "STAGE_COST_CHARS", "CompileError",
+           "CompiledLoop", "LeafLaws", "compile_loop", "copy_system", "leaf_laws",
+           "root_state_index", "why_not_fused"]

@@ -41,7 +41,8 @@ class CompiledLoop:
     expressions: dict = field(default_factory=dict)
     #: sampled Python laws copied as discrete SymbolicVectorSystems (``sampled.py``)
     sampled: list = field(default_factory=list)
-    #: id(fused constant source) -> its value as compiled (``fusible.CONSTANT_SOURCES``)
+    #: id(fused constant source) -> (the source, its value as compiled)
+    #: (``fusible.CONSTANT_SOURCES``)
     constants: dict = field(default_factory=dict)
     _source_systems: list = field(default_factory=list)
 
@@ -88,15 +89,14 @@ class CompiledLoop:
         if source_context.get_accuracy() is not None:
             target_context.SetAccuracy(source_context.get_accuracy())
         source = self.source.diagram
-        for old in self._source_systems:
-            if id(old) in self.constants:
-                value = old.get_source_value(old.GetMyContextFromRoot(source_context))
-                if not np.array_equal(value.CopyToVector(), self.constants[id(old)]):
-                    raise CompileError(
-                        f"the value of source {old.get_name()!r} in the context "
-                        f"({value.CopyToVector().tolist()}) is not the one compiled "
-                        f"({self.constants[id(old)].tolist()}): the compiled laws hold it as "
-                        "a constant")
+        for constant, compiled_value in self.constants.values():
+            value = constant.get_source_value(
+                constant.GetMyContextFromRoot(source_context)).CopyToVector()
+            if not np.array_equal(value, compiled_value):
+                raise CompileError(
+                    f"the value of source {constant.get_name()!r} in the context "
+                    f"({value.tolist()}) is not the one compiled ({compiled_value.tolist()}): "
+                    "the compiled laws hold it as a constant")
         for i in range(source.num_input_ports()):
             port = source.get_input_port(i)
             if port.HasValue(source_context):
@@ -160,7 +160,8 @@ def _compile_diagram(diagram: FlatView, result: CompiledLoop):
             result._source_systems.append(system)
             if type(system).__name__ in CONSTANT_SOURCES:  # the context must outlive the read
                 default = system.CreateDefaultContext()
-                result.constants[id(system)] = system.get_source_value(default).CopyToVector()
+                result.constants[id(system)] = (
+                    system, system.get_source_value(default).CopyToVector())
         elif is_python_system(system):
             result.kept[diagram.paths[id(system)]] = reason
     fusion = choose_cuts(diagram, fused, symbolic)
